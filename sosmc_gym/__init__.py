@@ -1,0 +1,54 @@
+"""sosmc-gym: the RT-robot benchmark of adaptive second-order sliding mode control.
+
+Importing the package registers the environments:
+
+>>> import gymnasium as gym
+>>> import sosmc_gym
+>>> env = gym.make("RTRobot-v0")
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+from gymnasium.envs.registration import register, registry
+
+from .controllers import AdaptiveSOSMC, ComputedTorquePD, Kelly, make_controller
+from .env import RTRobotEnv
+from .evaluation import evaluate
+from .metrics import TrackingResult
+from .params import GainParams, MotorParams, PlantParams
+from .trajectories import Circle, FigureEight, Lissajous
+
+try:
+    __version__ = version("sosmc-gym")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0.0.0+unknown"
+
+
+def _register(env_id: str, **kwargs: object) -> None:
+    if env_id not in registry:
+        register(id=env_id, **kwargs)  # type: ignore[arg-type]
+
+
+# --- The benchmark family -------------------------------------------------
+# The environment truncates at its own horizon (two revolutions by default), so no TimeLimit.
+_register("RTRobot-v0", entry_point="sosmc_gym.env:RTRobotEnv")  # the paper's robot with motors
+_register("RTRobotRigid-v0", entry_point="sosmc_gym.env:RTRobotEnv", kwargs={"rigid": True})  # f = u
+
+__all__ = [
+    "AdaptiveSOSMC",
+    "Circle",
+    "ComputedTorquePD",
+    "FigureEight",
+    "GainParams",
+    "Kelly",
+    "Lissajous",
+    "MotorParams",
+    "PlantParams",
+    "RTRobotEnv",
+    "TrackingResult",
+    "__version__",
+    "evaluate",
+    "make_controller",
+]

@@ -1,0 +1,1 @@
+"""Subcommands of the ``sosmc-gym`` command line (one module each)."""

@@ -1,0 +1,72 @@
+"""``sosmc-gym evaluate``: reference controllers on the nominal benchmark."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from rich.console import Console
+from rich.table import Table
+
+from ..controllers import CONTROLLERS, make_controller
+from ..errors import SosmcError
+from ..evaluation import evaluate
+from ..params import PlantParams
+
+#: What ``sosmc-gym evaluate`` runs by default: (label, controller name, keyword arguments).
+DEFAULT_SET = (
+    ("SOSMC gamma=0", "sosmc", {"gamma": 0.0}),
+    ("SOSMC gamma=100", "sosmc", {"gamma": 100.0}),
+    ("modified SOSMC gamma=100", "sosmc_modified", {"gamma": 100.0}),
+    ("Kelly gamma=100", "kelly", {"gamma": 100.0}),
+    ("computed-torque PD", "pd", {}),
+)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", "-c", action="append", default=None, metavar="NAME",
+                   help=f"controller to run (repeatable); one of {sorted(CONTROLLERS)}; default: the paper's set")
+    p.add_argument("--gamma", type=float, default=None, help="adaptation gain scale (default: the controller's)")
+    p.add_argument("--alpha", type=float, default=1.0, help="initial-estimate scale theta_hat(0) = alpha * nominal")
+    p.add_argument("--tau-e", type=float, default=None, help="motor electrical time constant [s] (varies L)")
+    p.add_argument("--tau-m", type=float, default=None, help="motor mechanical time constant [s] (varies k_m)")
+    p.add_argument("--rigid", action="store_true", help="simulate without motor dynamics (f = u)")
+    p.add_argument("--trajectory", default="circle", help="desired path name")
+    p.add_argument("--revolutions", type=float, default=2.0, help="episode length in revolutions")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+
+def run(args: argparse.Namespace) -> int:
+    plant = PlantParams(rigid=args.rigid)
+    if args.tau_e is not None:
+        plant = plant.with_tau_e(args.tau_e)
+    if args.tau_m is not None:
+        plant = plant.with_tau_m(args.tau_m)
+    if args.controller:
+        jobs = []
+        for name in args.controller:
+            if name not in CONTROLLERS:
+                raise SosmcError(f"Unknown controller {name!r}. Available: {sorted(CONTROLLERS)}")
+            kw = {} if args.gamma is None or name == "pd" else {"gamma": args.gamma}
+            jobs.append((name, name, kw))
+    else:
+        jobs = [(label, name, dict(kw)) for label, name, kw in DEFAULT_SET]
+    rows = []
+    for label, name, kw in jobs:
+        ctrl = make_controller(name, alpha=args.alpha, **kw)
+        res = evaluate(ctrl, plant=plant, trajectory=args.trajectory, n_revolutions=args.revolutions)
+        rows.append({"policy": label, **ctrl.params(), **res.summary()})
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    table = Table(title=f"Benchmark: {args.trajectory}, alpha={args.alpha}, tau_e={plant.tau_e:.4g} s, "
+                        f"tau_m={plant.tau_m:.4g} s{' (rigid)' if plant.rigid else ''}")
+    for col in ("policy", "rms_r [m]", "rms_phi [m]", "diverged", "peak |u| [N, N m]"):
+        table.add_column(col, justify="left" if col == "policy" else "right")
+    for r in rows:
+        fmt = (lambda v: "-" if v is None else f"{v:.4e}")
+        div = f"yes, t={r['divergence_time']:.2f} s" if r["diverged"] else "no"
+        table.add_row(r["policy"], fmt(r["rms_r"]), fmt(r["rms_phi"]), div,
+                      f"{r['peak_u'][0]:.1f}, {r['peak_u'][1]:.1f}")
+    Console().print(table)
+    return 0

@@ -1,0 +1,301 @@
+"""Reference policies: thin stateful holders around the batched control-law kernels.
+
+A reference controller acts on observations alone (no plant internals). It works on a
+single observation, shape (14,), or on a batch, shape (N, 14); the batch size is fixed
+by the first call after :meth:`ReferenceController.reset`. It returns actions in the
+environment's action space, ``clip(u / u_max, -1, 1)``, and has Stable-Baselines3's
+``predict`` signature, so one evaluation loop runs controllers and SB3 agents alike.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..core import N_OBS
+from ..errors import SosmcError, check_positive
+from ..params import GainParams
+from .laws import N_CTRL_STATE, N_DIAG, S_S, S_THETA_HAT, S_Z, kelly_step_batch, pd_step_batch, sosmc_step_batch
+
+#: Default actuator limit of the environment [N, N m]; controllers scale their actions by it.
+DEFAULT_U_MAX = (250.0, 1000.0)
+
+Kernel = Callable[..., None]
+
+
+class ReferenceController:
+    """Base class of the model-based reference policies.
+
+    Parameters
+    ----------
+    gamma : float
+        Scalar adaptation gain, ``Gamma = gamma * diag(10, 1, 1)`` [SI].
+    alpha : float
+        Initial-estimate scale, ``theta_hat(0) = alpha * [15, 5, 25/3]`` [1].
+    gains : GainParams
+        Table 1 gains.
+    Ts : float
+        Sample time [s]; :meth:`bind_env` copies the environment's.
+    u_max : tuple of float
+        Actuator limit used to scale actions [N, N m]; :meth:`bind_env` copies the environment's.
+    """
+
+    #: registry name
+    name: ClassVar[str] = "reference"
+    _kernel: ClassVar[Kernel]
+    _modified: bool = False
+
+    def __init__(
+        self,
+        gamma: float = 0.0,
+        alpha: float = 1.0,
+        gains: GainParams | None = None,
+        Ts: float = 0.01,
+        u_max: tuple[float, float] = DEFAULT_U_MAX,
+    ) -> None:
+        self.gains = GainParams() if gains is None else gains
+        if not isinstance(self.gains, GainParams):
+            raise SosmcError(f"gains must be a GainParams, got {type(self.gains).__name__}")
+        self.gamma = float(gamma)
+        self.alpha = float(alpha)
+        self._gain_row = self.gains.as_array(self.gamma, self.alpha, self._modified)
+        check_positive("Ts", Ts, "s")
+        self.Ts = float(Ts)
+        self.u_max = _check_u_max(u_max)
+        self._n: int | None = None
+        self._batched = False
+        self.reset()
+
+    # -- configuration -------------------------------------------------
+    def bind_env(self, env: Any) -> None:
+        """Copy ``Ts`` and ``u_max`` from an RTRobot environment (unwrapping it)."""
+        base = getattr(env, "unwrapped", env)
+        self.Ts = float(base.Ts)
+        self.u_max = _check_u_max(base.u_max)
+
+    def params(self) -> dict[str, Any]:
+        """The controller's settings, for result provenance."""
+        return {"controller": self.name, "gamma": self.gamma, "alpha": self.alpha, "Ts": self.Ts}
+
+    # -- episode state ---------------------------------------------------
+    def reset(self) -> None:
+        """Start a new episode: the states are initialized at the next call."""
+        self._n = None
+
+    def _ensure(self, n: int) -> None:
+        if self._n != n:
+            self._n = n
+            self._state = np.zeros((n, N_CTRL_STATE))
+            self._gains = np.repeat(self._gain_row[None, :], n, axis=0)
+            self._diag = np.zeros((n, N_DIAG))
+            self._fresh = np.ones(n, dtype=np.bool_)
+            self._u = np.zeros((n, 2))
+
+    # -- acting ------------------------------------------------------------
+    def compute(self, obs: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
+        """The command ``u_k`` [N, N m] for observation(s) ``obs``; advances the states.
+
+        Parameters
+        ----------
+        obs : ndarray, shape (14,) or (N, 14)
+            Observation(s) in the :mod:`sosmc_gym.core` layout.
+        episode_start : ndarray of bool, shape (N,), optional
+            Rows whose episode starts at this observation (states re-initialized).
+
+        Returns
+        -------
+        ndarray, shape (2,) or (N, 2)
+        """
+        o = np.asarray(obs)
+        batched = o.ndim == 2
+        o2 = o if batched else o[None, :]
+        if o2.ndim != 2 or o2.shape[1] != N_OBS:
+            raise SosmcError(f"observation must have shape ({N_OBS},) or (N, {N_OBS}), got {o.shape}")
+        if not np.all(np.isfinite(o2)):
+            raise SosmcError("observation contains NaN or inf")
+        self._batched = batched
+        self._ensure(o2.shape[0])
+        if episode_start is not None:
+            self._fresh |= np.asarray(episode_start, dtype=np.bool_).reshape(-1)
+        type(self)._kernel(o2, self._state, self._gains, self._fresh, self.Ts, self._u, self._diag)
+        self._fresh[:] = False
+        return self._u.copy() if batched else self._u[0].copy()
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Action(s) ``clip(u / u_max, -1, 1)`` as float32 for observation(s) ``obs``."""
+        u = self.compute(obs)
+        return np.clip(u / np.asarray(self.u_max), -1.0, 1.0).astype(np.float32)
+
+    __call__ = act
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        """Stable-Baselines3-style ``predict``: returns ``(action, None)``.
+
+        ``episode_start`` re-initializes the rows whose episode starts (as SB3 passes it).
+        """
+        del state, deterministic  # Unused: the controller keeps its own state.
+        u = self.compute(observation, episode_start=episode_start)
+        return np.clip(u / np.asarray(self.u_max), -1.0, 1.0).astype(np.float32), None
+
+    # -- internals, for plots -------------------------------------------
+    def _view(self, a: np.ndarray) -> np.ndarray:
+        if self._n is None:
+            raise SosmcError("the controller has not acted since reset()")
+        return a.copy() if self._batched else a[0].copy()
+
+    @property
+    def theta_hat(self) -> np.ndarray:
+        """Parameter estimate after the last sample [kg, kg m, kg m^2]."""
+        return self._view(self._state[:, S_THETA_HAT : S_THETA_HAT + 3])
+
+    @property
+    def theta_hat_dot(self) -> np.ndarray:
+        """Clipped adaptation rate used at the last sample."""
+        return self._view(self._diag[:, 2:5])
+
+
+def _check_u_max(u_max: Any) -> tuple[float, float]:
+    vals = np.broadcast_to(np.asarray(u_max, dtype=np.float64), (2,))
+    for j, v in enumerate(vals):
+        check_positive(f"u_max[{j}]", float(v), "N" if j == 0 else "N m")
+    return (float(vals[0]), float(vals[1]))
+
+
+class AdaptiveSOSMC(ReferenceController):
+    """The paper's adaptive second-order sliding mode controller (SPEC section 4).
+
+    Parameters
+    ----------
+    gamma : float
+        Adaptation gain scale (0 disables adaptation) [SI].
+    alpha : float
+        Initial-estimate scale [1].
+    modified : bool
+        Drop the ``- Lambda s_dot`` term (the paper's modified SOSMC, Fig. 5).
+    gains : GainParams
+        Table 1 gains.
+    Ts : float
+        Sample time [s].
+    u_max : tuple of float
+        Action scale [N, N m].
+    """
+
+    name = "sosmc"
+    _kernel = staticmethod(sosmc_step_batch)
+
+    def __init__(
+        self,
+        gamma: float = 100.0,
+        alpha: float = 1.0,
+        modified: bool = False,
+        gains: GainParams | None = None,
+        Ts: float = 0.01,
+        u_max: tuple[float, float] = DEFAULT_U_MAX,
+    ) -> None:
+        self._modified = bool(modified)
+        super().__init__(gamma, alpha, gains, Ts, u_max)
+        if self._modified:
+            self.name = "sosmc_modified"
+
+    @property
+    def modified(self) -> bool:
+        """True for the modified law without ``- Lambda s_dot``."""
+        return self._modified
+
+    def params(self) -> dict[str, Any]:
+        return {**super().params(), "modified": self._modified}
+
+    @property
+    def z(self) -> np.ndarray:
+        """Integral of ``qbar`` after the last sample [m s, rad s]."""
+        return self._view(self._state[:, S_Z : S_Z + 2])
+
+    @property
+    def s(self) -> np.ndarray:
+        """Sliding variable ``s`` after the last sample [m, rad]."""
+        return self._view(self._state[:, S_S : S_S + 2])
+
+    @property
+    def s_dot(self) -> np.ndarray:
+        """``s_dot`` at the last sample (eq. 2) [m/s, rad/s]."""
+        return self._view(self._diag[:, 0:2])
+
+
+class Kelly(ReferenceController):
+    """Kelly's adaptive computed-torque-like controller (SPEC section 4, eq. 3).
+
+    Parameters
+    ----------
+    gamma : float
+        Adaptation gain scale [SI].
+    alpha : float
+        Initial-estimate scale [1].
+    gains : GainParams
+        Table 1 gains (``K_p``, ``K_d``, ``Lambda`` and ``Gamma`` are used).
+    Ts : float
+        Sample time [s].
+    u_max : tuple of float
+        Action scale [N, N m].
+    """
+
+    name = "kelly"
+    _kernel = staticmethod(kelly_step_batch)
+
+    def __init__(
+        self,
+        gamma: float = 100.0,
+        alpha: float = 1.0,
+        gains: GainParams | None = None,
+        Ts: float = 0.01,
+        u_max: tuple[float, float] = DEFAULT_U_MAX,
+    ) -> None:
+        super().__init__(gamma, alpha, gains, Ts, u_max)
+
+    @property
+    def v(self) -> np.ndarray:
+        """Filtered error ``v`` at the last sample (eq. 3) [m/s, rad/s]."""
+        return self._view(self._diag[:, 0:2])
+
+    @property
+    def w(self) -> np.ndarray:
+        """Filter state ``w = v - qbar_dot`` after the last sample [m/s, rad/s]."""
+        return self._view(self._state[:, S_Z : S_Z + 2])
+
+
+class ComputedTorquePD(ReferenceController):
+    """Non-adaptive computed-torque PD on the nominal model: the simplest baseline.
+
+    ``u = H_hat (q_ddot_d + K_d qbar_dot + K_p qbar) + C_hat q_dot`` with
+    ``theta_hat = alpha * [15, 5, 25/3]`` fixed.
+
+    Parameters
+    ----------
+    alpha : float
+        Model scale [1].
+    gains : GainParams
+        Table 1 gains (``K_p`` and ``K_d`` are used).
+    Ts : float
+        Sample time [s].
+    u_max : tuple of float
+        Action scale [N, N m].
+    """
+
+    name = "pd"
+    _kernel = staticmethod(pd_step_batch)
+
+    def __init__(
+        self,
+        alpha: float = 1.0,
+        gains: GainParams | None = None,
+        Ts: float = 0.01,
+        u_max: tuple[float, float] = DEFAULT_U_MAX,
+    ) -> None:
+        super().__init__(0.0, alpha, gains, Ts, u_max)

@@ -1,0 +1,292 @@
+"""The environment kernel shared by the scalar and the batched environments.
+
+One sample of the sampled-data loop for a batch of ``N`` robots: integrate each plant
+over ``[t_k, t_k + Ts]`` with its command held (:mod:`sosmc_gym.integrate`), then form
+the measurement at ``t_{k+1}``, the tracking errors of the metric (SPEC section 5) and
+the divergence status. :class:`sosmc_gym.RTRobotEnv` calls it with ``N = 1``.
+
+Observation layout (float32, shape (14,)); the ``O_*`` constants index it:
+
+==== ============== ==========
+Num  name           unit
+==== ============== ==========
+0    r              m
+1    phi            rad
+2    r_dot          m/s
+3    phi_dot        rad/s
+4    r_d            m
+5    phi_d          rad
+6    r_dot_d        m/s
+7    phi_dot_d      rad/s
+8    r_ddot_d       m/s^2
+9    phi_ddot_d     rad/s^2
+10   rbar           m        (r_d - r)
+11   phibar         rad      (phi_d - phi)
+12   rbar_dot       m/s
+13   phibar_dot     rad/s
+==== ============== ==========
+
+The measured ``q, q_dot`` (optionally noisy and quantized) enter the observation; the
+tracking errors of the metric always use the true state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._jit import njit
+from .dynamics import N_COEFFS, X_PHI, X_PHI_DOT, X_R, X_R_DOT
+from .integrate import bs32_zoh_into
+
+OBS_NAMES = (
+    "r", "phi", "r_dot", "phi_dot",
+    "r_d", "phi_d", "r_dot_d", "phi_dot_d", "r_ddot_d", "phi_ddot_d",
+    "rbar", "phibar", "rbar_dot", "phibar_dot",
+)  # fmt: skip
+OBS_UNITS = ("m", "rad", "m/s", "rad/s", "m", "rad", "m/s", "rad/s", "m/s^2", "rad/s^2", "m", "rad", "m/s", "rad/s")
+N_OBS = len(OBS_NAMES)
+O_R, O_PHI, O_R_DOT, O_PHI_DOT = 0, 1, 2, 3
+O_Q, O_Q_DOT, O_Q_D, O_Q_DOT_D, O_Q_DDOT_D, O_QBAR, O_QBAR_DOT = 0, 2, 4, 6, 8, 10, 12
+
+#: Divergence thresholds of SPEC section 5.
+MAX_ERR_R = 0.25  # [m]
+MAX_ERR_PHI = 1.0  # [rad]
+
+# Status codes returned by the kernel.
+STATUS_OK = 0
+STATUS_NONFINITE = 1
+STATUS_ERR_R = 2
+STATUS_ERR_PHI = 3
+STATUS_REASONS = {
+    STATUS_NONFINITE: "state not finite (integration failed)",
+    STATUS_ERR_R: f"|r_d - r| > {MAX_ERR_R} m",
+    STATUS_ERR_PHI: f"|phi_d - phi| > {MAX_ERR_PHI} rad",
+}
+
+_F32_MAX = 3.0e38
+
+
+@njit
+def _clip32(v: float) -> float:
+    return min(_F32_MAX, max(-_F32_MAX, v))
+
+
+@njit
+def observe_into(
+    x: np.ndarray, ref: np.ndarray, noise: np.ndarray, quant: np.ndarray, obs: np.ndarray, err: np.ndarray
+) -> int:
+    """Measurement, metric errors and divergence status at one sample.
+
+    Parameters
+    ----------
+    x : ndarray, shape (6,)
+        True plant state [SI].
+    ref : ndarray, shape (6,)
+        ``q_d, q_dot_d, q_ddot_d`` at this sample.
+    noise : ndarray, shape (4,)
+        Additive measurement noise on ``r, phi, r_dot, phi_dot`` [m, rad, m/s, rad/s].
+    quant : ndarray, shape (2,)
+        Encoder resolution of ``r, phi`` [m, rad]; 0 disables quantization.
+    obs : ndarray, shape (14,)
+        Receives the observation (any float dtype; values clipped to the float32 range).
+    err : ndarray, shape (2,)
+        Receives the metric's errors ``r_d - r`` [m] and ``r_d (phi_d - phi)`` [m].
+
+    Returns
+    -------
+    int
+        A ``STATUS_*`` code.
+    """
+    m0 = x[X_R] + noise[0]
+    m1 = x[X_PHI] + noise[1]
+    if quant[0] > 0.0:
+        m0 = np.round(m0 / quant[0]) * quant[0]
+    if quant[1] > 0.0:
+        m1 = np.round(m1 / quant[1]) * quant[1]
+    m2 = x[X_R_DOT] + noise[2]
+    m3 = x[X_PHI_DOT] + noise[3]
+    obs[0] = _clip32(m0)
+    obs[1] = _clip32(m1)
+    obs[2] = _clip32(m2)
+    obs[3] = _clip32(m3)
+    for j in range(6):
+        obs[4 + j] = ref[j]
+    obs[10] = _clip32(ref[0] - m0)
+    obs[11] = _clip32(ref[1] - m1)
+    obs[12] = _clip32(ref[2] - m2)
+    obs[13] = _clip32(ref[3] - m3)
+    e_r = ref[0] - x[X_R]
+    e_phi = ref[1] - x[X_PHI]
+    err[0] = e_r
+    err[1] = ref[0] * e_phi
+    for j in range(4):
+        if not np.isfinite(x[j]):
+            return STATUS_NONFINITE
+    if abs(e_r) > MAX_ERR_R:
+        return STATUS_ERR_R
+    if abs(e_phi) > MAX_ERR_PHI:
+        return STATUS_ERR_PHI
+    return STATUS_OK
+
+
+@njit
+def _step_row(
+    i: int,
+    X: np.ndarray,
+    h: np.ndarray,
+    U: np.ndarray,
+    P: np.ndarray,
+    ref_table: np.ndarray,
+    k: np.ndarray,
+    noise: np.ndarray,
+    quant: np.ndarray,
+    Ts: float,
+    rtol: float,
+    atol: float,
+    obs: np.ndarray,
+    err: np.ndarray,
+    n_evals: np.ndarray,
+    status: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    rigid = P[i, 8] != 0.0
+    h_next, ne, ok = bs32_zoh_into(X[i], U[i], P[i], Ts, rtol, atol, h[i], work)
+    if rigid:
+        X[i, 4] = U[i, 0]
+        X[i, 5] = U[i, 1]
+    h[i] = h_next
+    n_evals[i] = ne
+    k[i] += 1
+    st = observe_into(X[i], ref_table[k[i]], noise[i], quant, obs[i], err[i])
+    if not ok:
+        st = STATUS_NONFINITE
+    status[i] = st
+
+
+@njit
+def step_batch(
+    X: np.ndarray,
+    h: np.ndarray,
+    U: np.ndarray,
+    P: np.ndarray,
+    ref_table: np.ndarray,
+    k: np.ndarray,
+    noise: np.ndarray,
+    quant: np.ndarray,
+    Ts: float,
+    rtol: float,
+    atol: float,
+    obs: np.ndarray,
+    err: np.ndarray,
+    n_evals: np.ndarray,
+    status: np.ndarray,
+) -> None:
+    """Advance ``N`` robots by one sample, in place.
+
+    Parameters
+    ----------
+    X : ndarray, shape (N, 6)
+        Plant states at ``t_k``; overwritten with the states at ``t_{k+1}``.
+    h : ndarray, shape (N,)
+        Integrator step proposals [s]; updated.
+    U : ndarray, shape (N, 2)
+        Commands held over the sample (already limited) [N, N m].
+    P : ndarray, shape (N, 9)
+        Plant parameter vectors (:meth:`PlantParams.as_array`).
+    ref_table : ndarray, shape (K + 1, 6)
+        Reference at the sample instants (:meth:`CartesianPath.reference_table`).
+    k : ndarray of int64, shape (N,)
+        Sample index of each robot before the step; incremented.
+    noise : ndarray, shape (N, 4)
+        Measurement noise at ``t_{k+1}``.
+    quant : ndarray, shape (2,)
+        Encoder resolution [m, rad].
+    Ts, rtol, atol : float
+        Sample time [s] and integrator tolerances.
+    obs : ndarray, shape (N, 14)
+        Receives the observations at ``t_{k+1}``.
+    err : ndarray, shape (N, 2)
+        Receives the metric's tracking errors at ``t_{k+1}`` [m].
+    n_evals : ndarray of int64, shape (N,)
+        Receives the right-hand-side evaluations of this step.
+    status : ndarray of int64, shape (N,)
+        Receives the ``STATUS_*`` code at ``t_{k+1}``.
+    """
+    work = np.empty((7, N_COEFFS))
+    for i in range(X.shape[0]):
+        _step_row(i, X, h, U, P, ref_table, k, noise, quant, Ts, rtol, atol, obs, err, n_evals, status, work)
+
+
+@njit
+def step_single(
+    a: np.ndarray,
+    u_max: np.ndarray,
+    X: np.ndarray,
+    h: np.ndarray,
+    U: np.ndarray,
+    P: np.ndarray,
+    ref_table: np.ndarray,
+    k: np.ndarray,
+    noise: np.ndarray,
+    quant: np.ndarray,
+    Ts: float,
+    rtol: float,
+    atol: float,
+    obs: np.ndarray,
+    err: np.ndarray,
+    n_evals: np.ndarray,
+    status: np.ndarray,
+    hist_x: np.ndarray,
+    hist_err: np.ndarray,
+    hist_u: np.ndarray,
+) -> tuple[int, float, float, float, int, np.ndarray]:
+    """The scalar environment's step: limit the action, advance row 0 as :func:`step_batch` does, record.
+
+    ``a`` (2,) is clipped to [-1, 1] and scaled by ``u_max`` into ``U[0]``; the new state,
+    errors and command are written into row ``k`` of the history arrays.
+
+    Returns
+    -------
+    status : int
+        A ``STATUS_*`` code, or -1 (nothing done) if ``a`` is not finite.
+    e_r2, e_phi2 : float
+        Squared metric errors [m^2], capped at the divergence thresholds (finite even when diverged).
+    a2 : float
+        ``|clip(a)|^2``.
+    n_rhs_evals : int
+        Right-hand-side evaluations of this step.
+    values : ndarray, shape (8,)
+        A fresh array ``[q_d (2), qbar (2), u (2), f (2)]`` for ``info``.
+    """
+    values = np.empty(8)
+    if not (np.isfinite(a[0]) and np.isfinite(a[1])):
+        return -1, 0.0, 0.0, 0.0, 0, values
+    a2 = 0.0
+    for j in range(2):
+        aj = min(1.0, max(-1.0, a[j]))
+        a2 += aj * aj
+        U[0, j] = aj * u_max[j]
+    work = np.empty((7, N_COEFFS))
+    _step_row(0, X, h, U, P, ref_table, k, noise, quant, Ts, rtol, atol, obs, err, n_evals, status, work)
+    kk = k[0]
+    for j in range(6):
+        hist_x[kk, j] = X[0, j]
+    hist_err[kk, 0] = err[0, 0]
+    hist_err[kk, 1] = err[0, 1]
+    hist_u[kk - 1, 0] = U[0, 0]
+    hist_u[kk - 1, 1] = U[0, 1]
+    e_r = err[0, 0]
+    e_phi = err[0, 1]
+    if not abs(e_r) <= 1.0:
+        e_r = 1.0
+    if not abs(e_phi) <= 1.0:
+        e_phi = 1.0
+    values[0] = ref_table[kk, 0]
+    values[1] = ref_table[kk, 1]
+    values[2] = ref_table[kk, 0] - X[0, 0]
+    values[3] = ref_table[kk, 1] - X[0, 1]
+    values[4] = U[0, 0]
+    values[5] = U[0, 1]
+    values[6] = X[0, 4]
+    values[7] = X[0, 5]
+    return status[0], e_r * e_r, e_phi * e_phi, a2, n_evals[0], values
