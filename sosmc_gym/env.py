@@ -122,7 +122,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
     - v0: initial release (the benchmark of SPEC sections 1 to 5).
     """
 
-    metadata: dict[str, Any] = {"render_modes": [], "render_fps": 100}  # noqa: RUF012
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 50}  # noqa: RUF012
 
     def __init__(
         self,
@@ -214,6 +214,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         self._needs_reset = True
         self._done = False
         self._warned_done = False
+        self._renderer: Any = None
 
     # ------------------------------------------------------------------
     @property
@@ -267,6 +268,8 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         info = self._info_step()
         if self._done:
             info.update(self._info_end())
+        if self.render_mode == "human":
+            self.render()
         return self._obs[0].copy(), info
 
     def _draw_noise(self) -> None:
@@ -327,7 +330,34 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         }
         if self._done:
             info.update(self._info_end())
+        if self.render_mode == "human":
+            self.render()
         return self._obs[0].copy(), -tracking - control, terminated, truncated, info
+
+    # -- rendering (sosmc_gym.rendering; optional dependencies) ----------
+    def render(self) -> np.ndarray | None:
+        """Render the current frame: an RGB array (``"rgb_array"``) or a window (``"human"``)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'.")
+            return None
+        if self._needs_reset:
+            raise SosmcError("Call reset() before render()")
+        if self._renderer is None:
+            from .rendering import RTRobotRenderer
+
+            self._renderer = RTRobotRenderer(self)
+        return self._renderer.render(self.render_mode)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # windows and surfaces do not pickle
+        return state
 
     # ------------------------------------------------------------------
     def _info_step(self) -> dict[str, Any]:

@@ -31,7 +31,8 @@ def evaluate(policy: Any, env: gym.Env | None = None, seed: int | None = 0, **en
     policy : object
         A reference controller, an SB3 model (anything with
         ``predict(obs, state, episode_start, deterministic)``), or a callable ``obs -> action``.
-        A policy with ``reset()`` is reset; one with ``bind_env(env)`` gets the env's ``Ts`` and ``u_max``.
+        A policy with ``wrap_env(env)`` has the env wrapped first (residual agents); one with
+        ``bind_env(env)`` gets the env's ``Ts`` and ``u_max``; one with ``reset()`` is reset.
     env : gymnasium.Env, optional
         An RTRobot environment (possibly wrapped); built from ``env_kwargs`` if None.
     seed : int or None
@@ -53,6 +54,8 @@ def evaluate(policy: Any, env: gym.Env | None = None, seed: int | None = 0, **en
     base = env.unwrapped
     if not isinstance(base, RTRobotEnv):
         raise TypeError(f"env must be an RTRobot environment, got {type(base).__name__}")
+    if hasattr(policy, "wrap_env"):  # e.g. a residual agent: its base controller runs in a wrapper
+        env = policy.wrap_env(env)
     if hasattr(policy, "bind_env"):
         policy.bind_env(env)
     if hasattr(policy, "reset"):
