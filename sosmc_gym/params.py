@@ -184,7 +184,9 @@ class GainParams:
         object.__setattr__(self, "Gamma_shape", shape)
         check_positive("tau_clip", self.tau_clip, "s")
 
-    def as_array(self, gamma: float, alpha: float, modified: bool = False) -> np.ndarray:
+    def as_array(
+        self, gamma: float, alpha: float, modified: bool = False, theta_hat0: tuple[float, float, float] | None = None
+    ) -> np.ndarray:
         """Flat float64 gain vector for the controller kernels (``G_*`` indices).
 
         Parameters
@@ -195,6 +197,8 @@ class GainParams:
             Scale of the initial estimate, ``theta_hat(0) = alpha * [15, 5, 25/3]``, > 0.
         modified : bool
             Drop the ``- Lambda s_dot`` term of SOSMC (the paper's modified law).
+        theta_hat0 : tuple of float, optional
+            Explicit initial estimate [kg, kg m, kg m^2]; overrides ``alpha * [15, 5, 25/3]``.
         """
         check_finite("gamma", gamma, "SI")
         if gamma < 0:
@@ -210,5 +214,11 @@ class GainParams:
         g[G_GAMMA : G_GAMMA + 3] = gamma * np.asarray(self.Gamma_shape)
         g[G_TAU_CLIP] = self.tau_clip
         g[G_MODIFIED] = float(modified)
-        g[G_THETA_HAT0 : G_THETA_HAT0 + 3] = alpha * np.asarray(THETA_HAT_NOMINAL)
+        if theta_hat0 is None:
+            g[G_THETA_HAT0 : G_THETA_HAT0 + 3] = alpha * np.asarray(THETA_HAT_NOMINAL)
+        else:
+            th0 = np.asarray(theta_hat0, dtype=np.float64)
+            if th0.shape != (3,) or not np.all(np.isfinite(th0)):
+                raise SosmcError(f"theta_hat0 must be 3 finite numbers [kg, kg m, kg m^2], got {theta_hat0!r}")
+            g[G_THETA_HAT0 : G_THETA_HAT0 + 3] = th0
         return g

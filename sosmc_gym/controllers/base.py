@@ -40,6 +40,8 @@ class ReferenceController:
         Sample time [s]; :meth:`bind_env` copies the environment's.
     u_max : tuple of float
         Actuator limit used to scale actions [N, N m]; :meth:`bind_env` copies the environment's.
+    theta_hat0 : tuple of float, optional
+        Explicit initial estimate [kg, kg m, kg m^2], overriding ``alpha * nominal``.
     """
 
     #: registry name
@@ -54,13 +56,15 @@ class ReferenceController:
         gains: GainParams | None = None,
         Ts: float = 0.01,
         u_max: tuple[float, float] = DEFAULT_U_MAX,
+        theta_hat0: tuple[float, float, float] | None = None,
     ) -> None:
         self.gains = GainParams() if gains is None else gains
         if not isinstance(self.gains, GainParams):
             raise SosmcError(f"gains must be a GainParams, got {type(self.gains).__name__}")
         self.gamma = float(gamma)
         self.alpha = float(alpha)
-        self._gain_row = self.gains.as_array(self.gamma, self.alpha, self._modified)
+        self.theta_hat0 = None if theta_hat0 is None else tuple(float(v) for v in theta_hat0)
+        self._gain_row = self.gains.as_array(self.gamma, self.alpha, self._modified, self.theta_hat0)
         check_positive("Ts", Ts, "s")
         self.Ts = float(Ts)
         self.u_max = _check_u_max(u_max)
@@ -186,6 +190,8 @@ class AdaptiveSOSMC(ReferenceController):
         Sample time [s].
     u_max : tuple of float
         Action scale [N, N m].
+    theta_hat0 : tuple of float, optional
+        Explicit initial estimate [kg, kg m, kg m^2], overriding ``alpha * nominal``.
     """
 
     name = "sosmc"
@@ -199,9 +205,10 @@ class AdaptiveSOSMC(ReferenceController):
         gains: GainParams | None = None,
         Ts: float = 0.01,
         u_max: tuple[float, float] = DEFAULT_U_MAX,
+        theta_hat0: tuple[float, float, float] | None = None,
     ) -> None:
         self._modified = bool(modified)
-        super().__init__(gamma, alpha, gains, Ts, u_max)
+        super().__init__(gamma, alpha, gains, Ts, u_max, theta_hat0)
         if self._modified:
             self.name = "sosmc_modified"
 
@@ -244,6 +251,8 @@ class Kelly(ReferenceController):
         Sample time [s].
     u_max : tuple of float
         Action scale [N, N m].
+    theta_hat0 : tuple of float, optional
+        Explicit initial estimate [kg, kg m, kg m^2], overriding ``alpha * nominal``.
     """
 
     name = "kelly"
@@ -256,8 +265,9 @@ class Kelly(ReferenceController):
         gains: GainParams | None = None,
         Ts: float = 0.01,
         u_max: tuple[float, float] = DEFAULT_U_MAX,
+        theta_hat0: tuple[float, float, float] | None = None,
     ) -> None:
-        super().__init__(gamma, alpha, gains, Ts, u_max)
+        super().__init__(gamma, alpha, gains, Ts, u_max, theta_hat0)
 
     @property
     def v(self) -> np.ndarray:
@@ -286,6 +296,8 @@ class ComputedTorquePD(ReferenceController):
         Sample time [s].
     u_max : tuple of float
         Action scale [N, N m].
+    theta_hat0 : tuple of float, optional
+        Explicit initial estimate [kg, kg m, kg m^2], overriding ``alpha * nominal``.
     """
 
     name = "pd"
@@ -297,5 +309,6 @@ class ComputedTorquePD(ReferenceController):
         gains: GainParams | None = None,
         Ts: float = 0.01,
         u_max: tuple[float, float] = DEFAULT_U_MAX,
+        theta_hat0: tuple[float, float, float] | None = None,
     ) -> None:
-        super().__init__(0.0, alpha, gains, Ts, u_max)
+        super().__init__(0.0, alpha, gains, Ts, u_max, theta_hat0)
