@@ -114,7 +114,8 @@ class ReferenceController:
         """
         o = np.asarray(obs)
         batched = o.ndim == 2
-        o2 = o if batched else o[None, :]
+        # float64 in the kernels: numba would otherwise do part of the arithmetic in float32
+        o2 = np.asarray(o if batched else o[None, :], dtype=np.float64)
         if o2.ndim != 2 or o2.shape[1] != N_OBS:
             raise SosmcError(f"observation must have shape ({N_OBS},) or (N, {N_OBS}), got {o.shape}")
         if not np.all(np.isfinite(o2)):
