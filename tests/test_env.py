@@ -1,0 +1,258 @@
+"""RTRobotEnv: Gymnasium contract, determinism, pickling, bad input, divergence, metric."""
+
+import pickle
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import sosmc_gym as sg
+from sosmc_gym.metrics import metric_window
+
+
+def test_gymnasium_check_env_without_warnings():
+    env = gym.make("RTRobot-v0")
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped, skip_render_check=True)
+    assert [str(w.message) for w in rec] == []
+
+
+def test_sb3_check_env_without_warnings():
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        sb3_checker.check_env(sg.RTRobotEnv(), warn=True)
+    assert [str(w.message) for w in rec] == []
+
+
+def test_registered_ids_and_fresh_interpreter():
+    env = gym.make("RTRobotRigid-v0")
+    assert env.unwrapped.plant.rigid
+    code = "import gymnasium as gym; e = gym.make('sosmc_gym:RTRobot-v0'); print(type(e.unwrapped).__name__)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "RTRobotEnv"
+
+
+def test_spaces_and_layout():
+    env = sg.RTRobotEnv()
+    assert env.action_space.shape == (2,)
+    assert env.observation_space.shape == (14,)
+    assert env.observation_space.dtype == np.float32
+    assert len(env.obs_names) == 14
+    obs, info = env.reset()
+    # q(0) = q_d(0), q_dot(0) = 0
+    np.testing.assert_allclose(obs[0:2], obs[4:6])
+    np.testing.assert_array_equal(obs[2:4], 0.0)
+    assert obs[4] == pytest.approx(0.75)
+    assert info["t"] == 0.0
+    # the motor states are not observed, but are in info
+    np.testing.assert_array_equal(info["f"], 0.0)
+
+
+def test_truncates_after_two_revolutions_and_reports_the_metric():
+    env = gym.make("RTRobot-v0")
+    ctrl = sg.AdaptiveSOSMC(gamma=100)
+    obs, _ = env.reset(seed=0)
+    n = 0
+    while True:
+        obs, reward, term, trunc, info = env.step(ctrl.act(obs))
+        n += 1
+        assert isinstance(reward, float)
+        assert type(term) is bool
+        if term or trunc:
+            break
+    assert n == 400
+    assert trunc
+    assert not term
+    res = env.unwrapped.result()
+    err = res.series["err"]
+    assert metric_window(400, 200) == (200, 400)
+    assert info["rms_r"] == pytest.approx(np.sqrt(np.mean(err[200:400, 0] ** 2)), rel=1e-15)
+    assert info["rms_phi"] == pytest.approx(np.sqrt(np.mean(err[200:400, 1] ** 2)), rel=1e-15)
+    # the phi error is the angular error scaled by r_d
+    s = res.series
+    np.testing.assert_allclose(err[:, 1], s["q_d"][:, 0] * (s["q_d"][:, 1] - s["q"][:, 1]))
+    assert s["t"][-1] == pytest.approx(4.0)
+    assert s["u"].shape == (400, 2)
+
+
+def test_reward_is_sum_of_terms_and_tracks_the_metric():
+    env = sg.RTRobotEnv(control_cost_weight=0.3, reward_clip=50.0)
+    obs, _ = env.reset()
+    ctrl = sg.Kelly()
+    total = 0.0
+    for _ in range(30):
+        obs, reward, term, trunc, info = env.step(ctrl.act(obs))
+        assert reward == pytest.approx(info["reward/tracking"] + info["reward/control"])
+        raw = info["reward/tracking_r"] + info["reward/tracking_phi"]
+        assert info["reward/tracking"] == pytest.approx(max(raw, -50.0))
+        e = info["qbar"]
+        assert -raw == pytest.approx((e[0] ** 2 + (info["q_d"][0] * e[1]) ** 2) / 1e-8, rel=1e-9)
+        total += reward
+    assert total < 0
+
+
+def test_same_seed_same_rollout_with_noise():
+    def rollout(seed):
+        env = sg.RTRobotEnv(noise_std=(1e-5, 1e-5, 1e-3, 1e-3), quantization=(1e-6, 1e-6))
+        ctrl = sg.AdaptiveSOSMC()
+        obs, _ = env.reset(seed=seed)
+        out = [obs]
+        for _ in range(100):
+            obs, *_ = env.step(ctrl.act(obs))
+            out.append(obs)
+        return np.array(out)
+
+    a, b, c = rollout(3), rollout(3), rollout(4)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_quantization_of_the_measurement():
+    env = sg.RTRobotEnv(quantization=(1e-3, 1e-3))
+    obs, _ = env.reset()
+    obs, *_ = env.step(np.array([0.1, 0.1], dtype=np.float32))
+    q = obs[0:2].astype(np.float64)
+    np.testing.assert_allclose(np.round(q / 1e-3) * 1e-3, q, atol=1e-7)
+
+
+def test_pickle_round_trip_mid_episode():
+    env = sg.RTRobotEnv()
+    env.reset(seed=1)
+    a = np.array([0.05, 0.1], dtype=np.float32)
+    for _ in range(10):
+        env.step(a)
+    clone = pickle.loads(pickle.dumps(env))
+    for _ in range(10):
+        o1, r1, *_ = env.step(a)
+        o2, r2, *_ = clone.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2
+
+
+@pytest.mark.parametrize(
+    ("action", "match"),
+    [
+        (np.array([np.nan, 0.0]), "finite"),
+        (np.array([0.0, np.inf]), "finite"),
+        (np.zeros(3), "shape"),
+        (np.zeros((1, 2)), "shape"),
+        (np.array(["a", "b"]), "numeric"),
+        ([float("nan"), 0.0], "finite"),
+    ],
+)
+def test_bad_actions(action, match):
+    env = sg.RTRobotEnv()
+    env.reset()
+    with pytest.raises(ValueError, match=match):
+        env.step(action)
+
+
+def test_step_before_reset():
+    with pytest.raises(ValueError, match=r"reset\(\) before step\(\)"):
+        sg.RTRobotEnv().step(np.zeros(2, dtype=np.float32))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"Ts": 0.0}, "Ts"),
+        ({"Ts": 0.003}, "divide"),
+        ({"u_max": (0.0, 10.0)}, r"u_max\[0\]"),
+        ({"noise_std": (-1, 0, 0, 0)}, "noise_std"),
+        ({"trajectory": "spiral"}, "Available"),
+        ({"render_mode": "ascii"}, "render_mode"),
+        ({"plant": "nominal"}, "PlantParams"),
+        ({"rtol": float("nan")}, "rtol"),
+    ],
+)
+def test_bad_constructor_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        sg.RTRobotEnv(**kwargs)
+
+
+def test_unknown_reset_option():
+    with pytest.raises(ValueError, match="Unknown reset options"):
+        sg.RTRobotEnv().reset(options={"alpha": 2})
+
+
+def test_reset_options_override_the_plant_and_start():
+    env = sg.RTRobotEnv()
+    obs, _ = env.reset(options={"plant": sg.PlantParams(theta1=20.0), "q0": (0.7, 0.01)})
+    assert env.plant.theta1 == 20.0
+    assert obs[0] == pytest.approx(0.7)
+    assert obs[10] == pytest.approx(0.05, abs=1e-7)
+
+
+def test_diverging_run_ends_cleanly():
+    env = sg.RTRobotEnv()
+    res = sg.evaluate(sg.AdaptiveSOSMC(gamma=0, alpha=0.3), env=env)
+    assert res.diverged
+    assert res.rms_r is None
+    assert res.rms_phi is None
+    assert 0 < res.divergence_time < 4.0
+    assert res.reason
+    # the last observation and reward of that episode are finite
+    env2 = sg.RTRobotEnv()
+    ctrl = sg.AdaptiveSOSMC(gamma=0, alpha=0.3)
+    obs, _ = env2.reset()
+    while True:
+        obs, reward, term, trunc, info = env2.step(ctrl.act(obs))
+        assert np.all(np.isfinite(obs))
+        assert np.isfinite(reward)
+        if term or trunc:
+            break
+    assert term
+    assert info["diverged"]
+    assert info["rms_r"] is None
+    assert info["divergence_time"] == pytest.approx(res.divergence_time)
+
+
+def test_huge_commands_never_give_nan():
+    env = sg.RTRobotEnv(u_max=(1e12, 1e12))
+    obs, _ = env.reset()
+    for _ in range(400):
+        obs, reward, term, trunc, info = env.step(np.array([1.0, -1.0], dtype=np.float32))
+        assert np.all(np.isfinite(obs))
+        assert np.isfinite(reward)
+        if term or trunc:
+            break
+    assert term
+
+
+def test_step_after_end_warns_once():
+    env = sg.RTRobotEnv(n_revolutions=0.05)
+    env.reset()
+    a = np.zeros(2, dtype=np.float32)
+    for _ in range(env.n_steps):
+        env.step(a)
+    with pytest.warns(UserWarning, match="after the episode ended"):
+        env.step(a)
+
+
+def test_actuator_limit_clips():
+    env = sg.RTRobotEnv(u_max=(10.0, 20.0))
+    env.reset()
+    _, _, _, _, info = env.step(np.array([3.0, -5.0], dtype=np.float32))
+    np.testing.assert_array_equal(info["u"], [10.0, -20.0])
+
+
+def test_rigid_variant_delivers_u():
+    env = sg.RTRobotEnv(rigid=True)
+    env.reset()
+    _, _, _, _, info = env.step(np.array([0.2, -0.1], dtype=np.float32))
+    np.testing.assert_allclose(info["f"], info["u"])
+
+
+def test_evaluate_matches_env_info_and_accepts_callables():
+    ctrl = sg.AdaptiveSOSMC(gamma=10)
+    res = sg.evaluate(ctrl)
+    res2 = sg.evaluate(sg.AdaptiveSOSMC(gamma=10).act)  # a plain callable obs -> action
+    assert res.rms_r == res2.rms_r
+    with pytest.raises(TypeError, match="env_kwargs"):
+        sg.evaluate(ctrl, env=sg.RTRobotEnv(), Ts=0.01)
