@@ -32,9 +32,10 @@ def _register(env_id: str, **kwargs: object) -> None:
 
 
 # --- The benchmark family -------------------------------------------------
+_VEC = "sosmc_gym.vector_env:make_vector_env"  # native batched env for gym.make_vec (RTRobotVectorEnv)
 # The environment truncates at its own horizon (two revolutions by default), so no TimeLimit.
-_register("RTRobot-v0", entry_point="sosmc_gym.env:RTRobotEnv")  # the paper's robot with motors
-_register("RTRobotRigid-v0", entry_point="sosmc_gym.env:RTRobotEnv", kwargs={"rigid": True})  # f = u
+_register("RTRobot-v0", entry_point="sosmc_gym.env:RTRobotEnv", vector_entry_point=_VEC)  # robot with motors
+_register("RTRobotRigid-v0", entry_point="sosmc_gym.env:RTRobotEnv", vector_entry_point=_VEC, kwargs={"rigid": True})
 
 __all__ = [
     "AdaptiveSOSMC",

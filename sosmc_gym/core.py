@@ -218,6 +218,68 @@ def step_batch(
 
 
 @njit
+def limit_action_into(a: np.ndarray, u_max: np.ndarray, u: np.ndarray) -> float:
+    """The actuator limit: ``u = clip(a, -1, 1) * u_max``; returns ``|clip(a, -1, 1)|^2``.
+
+    Parameters
+    ----------
+    a : ndarray, shape (2,)
+        Action in the env's action space (finite).
+    u_max : ndarray, shape (2,)
+        Actuator limit [N, N m].
+    u : ndarray, shape (2,)
+        Receives the command [N, N m].
+    """
+    a2 = 0.0
+    for j in range(2):
+        aj = min(1.0, max(-1.0, float(a[j])))
+        a2 += aj * aj
+        u[j] = aj * u_max[j]
+    return a2
+
+
+@njit
+def reward_terms(
+    err: np.ndarray, a2: float, inv_l2: float, reward_clip: float, control_cost_weight: float
+) -> tuple[float, float, float, float]:
+    """The reward's terms (:class:`~sosmc_gym.RTRobotEnv`, Rewards) from the metric's errors.
+
+    ``c_r = e_r^2 / l^2``, ``c_phi = e_phi^2 / l^2`` with each error capped at 1 m (finite
+    even when diverged), ``tracking = min(c_r + c_phi, reward_clip)``,
+    ``control = control_cost_weight * |a|^2``; the reward is ``-tracking - control``.
+
+    Parameters
+    ----------
+    err : ndarray, shape (2,)
+        ``e_r``, ``e_phi`` [m] at the new sample.
+    a2 : float
+        ``|clip(a)|^2``.
+    inv_l2 : float
+        ``1 / reward_length_scale^2`` [1/m^2].
+    reward_clip : float
+        Cap of the tracking cost (``inf`` for none).
+    control_cost_weight : float
+        Weight of ``|a|^2``.
+
+    Returns
+    -------
+    c_r, c_phi, tracking, control : float
+    """
+    e_r = err[0]
+    e_phi = err[1]
+    if not abs(e_r) <= 1.0:
+        e_r = 1.0
+    if not abs(e_phi) <= 1.0:
+        e_phi = 1.0
+    c_r = e_r * e_r * inv_l2
+    c_phi = e_phi * e_phi * inv_l2
+    tracking = c_r + c_phi
+    if tracking > reward_clip:
+        tracking = reward_clip
+    return c_r, c_phi, tracking, control_cost_weight * a2
+
+
+@njit
 def step_single(
     a: np.ndarray,
     u_max: np.ndarray,
@@ -239,20 +301,22 @@ def step_single(
     hist_x: np.ndarray,
     hist_err: np.ndarray,
     hist_u: np.ndarray,
-) -> tuple[int, float, float, float, int, np.ndarray]:
+    inv_l2: float,
+    reward_clip: float,
+    control_cost_weight: float,
+) -> tuple[int, float, float, float, float, int, np.ndarray]:
     """The scalar environment's step: limit the action, advance row 0 as :func:`step_batch` does, record.
 
-    ``a`` (2,) is clipped to [-1, 1] and scaled by ``u_max`` into ``U[0]``; the new state,
-    errors and command are written into row ``k`` of the history arrays.
+    ``a`` (2,) is clipped to [-1, 1] and scaled by ``u_max`` into ``U[0]``
+    (:func:`limit_action_into`); the new state, errors and command are written into row
+    ``k`` of the history arrays; the reward terms come from :func:`reward_terms`.
 
     Returns
     -------
     status : int
         A ``STATUS_*`` code, or -1 (nothing done) if ``a`` is not finite.
-    e_r2, e_phi2 : float
-        Squared metric errors [m^2], capped at the divergence thresholds (finite even when diverged).
-    a2 : float
-        ``|clip(a)|^2``.
+    c_r, c_phi, tracking, control : float
+        Reward terms (:func:`reward_terms`); the reward is ``-tracking - control``.
     n_rhs_evals : int
         Right-hand-side evaluations of this step.
     values : ndarray, shape (8,)
@@ -260,12 +324,8 @@ def step_single(
     """
     values = np.empty(8)
     if not (np.isfinite(a[0]) and np.isfinite(a[1])):
-        return -1, 0.0, 0.0, 0.0, 0, values
-    a2 = 0.0
-    for j in range(2):
-        aj = min(1.0, max(-1.0, a[j]))
-        a2 += aj * aj
-        U[0, j] = aj * u_max[j]
+        return -1, 0.0, 0.0, 0.0, 0.0, 0, values
+    a2 = limit_action_into(a, u_max, U[0])
     work = np.empty((7, N_COEFFS))
     _step_row(0, X, h, U, P, ref_table, k, noise, quant, Ts, rtol, atol, obs, err, n_evals, status, work)
     kk = k[0]
@@ -275,18 +335,193 @@ def step_single(
     hist_err[kk, 1] = err[0, 1]
     hist_u[kk - 1, 0] = U[0, 0]
     hist_u[kk - 1, 1] = U[0, 1]
-    e_r = err[0, 0]
-    e_phi = err[0, 1]
-    if not abs(e_r) <= 1.0:
-        e_r = 1.0
-    if not abs(e_phi) <= 1.0:
-        e_phi = 1.0
+    c_r, c_phi, tracking, control = reward_terms(err[0], a2, inv_l2, reward_clip, control_cost_weight)
+    _info_values(0, X, U, ref_table, kk, values)
+    return status[0], c_r, c_phi, tracking, control, n_evals[0], values
+
+
+@njit
+def _info_values(i: int, X: np.ndarray, U: np.ndarray, ref_table: np.ndarray, kk: int, values: np.ndarray) -> None:
     values[0] = ref_table[kk, 0]
     values[1] = ref_table[kk, 1]
-    values[2] = ref_table[kk, 0] - X[0, 0]
-    values[3] = ref_table[kk, 1] - X[0, 1]
-    values[4] = U[0, 0]
-    values[5] = U[0, 1]
-    values[6] = X[0, 4]
-    values[7] = X[0, 5]
-    return status[0], e_r * e_r, e_phi * e_phi, a2, n_evals[0], values
+    values[2] = ref_table[kk, 0] - X[i, 0]
+    values[3] = ref_table[kk, 1] - X[i, 1]
+    values[4] = U[i, 0]
+    values[5] = U[i, 1]
+    values[6] = X[i, 4]
+    values[7] = X[i, 5]
+
+
+@njit
+def _reset_row(
+    i: int,
+    X: np.ndarray,
+    h: np.ndarray,
+    U: np.ndarray,
+    ref_table: np.ndarray,
+    k: np.ndarray,
+    noise: np.ndarray,
+    quant: np.ndarray,
+    Ts: float,
+    obs: np.ndarray,
+    err: np.ndarray,
+    n_evals: np.ndarray,
+    status: np.ndarray,
+) -> None:
+    # the benchmark's initial state: q(0) = q_d(0), q_dot(0) = 0, f(0) = 0 (SPEC section 1)
+    X[i, 0] = ref_table[0, 0]
+    X[i, 1] = ref_table[0, 1]
+    for j in range(2, 6):
+        X[i, j] = 0.0
+    h[i] = Ts / 8.0
+    U[i, 0] = 0.0
+    U[i, 1] = 0.0
+    k[i] = 0
+    n_evals[i] = 0
+    status[i] = observe_into(X[i], ref_table[0], noise[i], quant, obs[i], err[i])
+
+
+@njit
+def _start_episode_stats(i: int, err: np.ndarray, k0: int, win: np.ndarray, ep_evals: np.ndarray) -> None:
+    ep_evals[i] = 0
+    if k0 == 0:
+        win[i, 0] = err[i, 0] * err[i, 0]
+        win[i, 1] = err[i, 1] * err[i, 1]
+    else:
+        win[i, 0] = 0.0
+        win[i, 1] = 0.0
+
+
+@njit
+def vector_reset(
+    mask: np.ndarray,
+    X: np.ndarray,
+    h: np.ndarray,
+    U: np.ndarray,
+    ref_table: np.ndarray,
+    k: np.ndarray,
+    noise: np.ndarray,
+    quant: np.ndarray,
+    Ts: float,
+    obs: np.ndarray,
+    err: np.ndarray,
+    n_evals: np.ndarray,
+    status: np.ndarray,
+    k0: int,
+    win: np.ndarray,
+    ep_evals: np.ndarray,
+) -> None:
+    """Put the rows with ``mask[i]`` at the benchmark's initial state and observe them.
+
+    ``X[i]`` must already hold the initial state when custom ``q0``/``q_dot0`` are wanted;
+    use :func:`observe_rows` then. Arguments as in :func:`vector_step`.
+    """
+    for i in range(X.shape[0]):
+        if mask[i]:
+            _reset_row(i, X, h, U, ref_table, k, noise, quant, Ts, obs, err, n_evals, status)
+            _start_episode_stats(i, err, k0, win, ep_evals)
+
+
+@njit
+def observe_rows(
+    mask: np.ndarray,
+    X: np.ndarray,
+    ref_table: np.ndarray,
+    k: np.ndarray,
+    noise: np.ndarray,
+    quant: np.ndarray,
+    obs: np.ndarray,
+    err: np.ndarray,
+    status: np.ndarray,
+    k0: int,
+    win: np.ndarray,
+    ep_evals: np.ndarray,
+) -> None:
+    """Observe the rows with ``mask[i]`` at their sample ``k[i]`` and restart their episode statistics."""
+    for i in range(X.shape[0]):
+        if mask[i]:
+            status[i] = observe_into(X[i], ref_table[k[i]], noise[i], quant, obs[i], err[i])
+            _start_episode_stats(i, err, k0, win, ep_evals)
+
+
+@njit
+def vector_step(
+    actions: np.ndarray,
+    u_max: np.ndarray,
+    autoreset: np.ndarray,
+    X: np.ndarray,
+    h: np.ndarray,
+    U: np.ndarray,
+    P: np.ndarray,
+    ref_table: np.ndarray,
+    k: np.ndarray,
+    noise: np.ndarray,
+    quant: np.ndarray,
+    Ts: float,
+    rtol: float,
+    atol: float,
+    obs: np.ndarray,
+    err: np.ndarray,
+    n_evals: np.ndarray,
+    status: np.ndarray,
+    inv_l2: float,
+    reward_clip: float,
+    control_cost_weight: float,
+    k0: int,
+    k1: int,
+    win: np.ndarray,
+    ep_evals: np.ndarray,
+    terms: np.ndarray,
+    values: np.ndarray,
+) -> None:
+    """One step of the batched environment: :func:`step_single`'s work for ``N`` rows.
+
+    Rows with ``autoreset[i]`` are reset (Gymnasium's next-step autoreset: their action is
+    ignored, their reward is 0); the others get ``u = clip(a, -1, 1) u_max``
+    (:func:`limit_action_into`), one sample of :func:`step_batch`'s row kernel and the reward
+    terms of :func:`reward_terms`.
+
+    Parameters
+    ----------
+    actions : ndarray, shape (N, 2)
+        Actions in [-1, 1] (finite; checked by the caller).
+    u_max : ndarray, shape (2,)
+        Actuator limit [N, N m].
+    autoreset : ndarray of bool, shape (N,)
+        Rows to reset instead of stepping.
+    X, h, U, P, ref_table, k, noise, quant, Ts, rtol, atol, obs, err, n_evals, status
+        As in :func:`step_batch`.
+    inv_l2, reward_clip, control_cost_weight : float
+        Reward settings (:func:`reward_terms`; ``reward_clip = inf`` for none).
+    k0, k1 : int
+        Metric window ``[k0, k1)`` (:func:`~sosmc_gym.metrics.metric_window`).
+    win : ndarray, shape (N, 2)
+        Running sums of ``e_r^2``, ``e_phi^2`` over the metric window [m^2]; updated.
+    ep_evals : ndarray of int64, shape (N,)
+        Right-hand-side evaluations of the episode so far; updated.
+    terms : ndarray, shape (N, 4)
+        Receives ``c_r, c_phi, tracking, control`` (zeros for reset rows).
+    values : ndarray, shape (N, 8)
+        Receives ``[q_d, qbar, u, f]`` at the new sample, as :func:`step_single`.
+    """
+    work = np.empty((7, N_COEFFS))
+    for i in range(X.shape[0]):
+        if autoreset[i]:
+            _reset_row(i, X, h, U, ref_table, k, noise, quant, Ts, obs, err, n_evals, status)
+            _start_episode_stats(i, err, k0, win, ep_evals)
+            for j in range(4):
+                terms[i, j] = 0.0
+        else:
+            a2 = limit_action_into(actions[i], u_max, U[i])
+            _step_row(i, X, h, U, P, ref_table, k, noise, quant, Ts, rtol, atol, obs, err, n_evals, status, work)
+            ep_evals[i] += n_evals[i]
+            kk = k[i]
+            if k0 <= kk < k1:
+                win[i, 0] += err[i, 0] * err[i, 0]
+                win[i, 1] += err[i, 1] * err[i, 1]
+            c_r, c_phi, tracking, control = reward_terms(err[i], a2, inv_l2, reward_clip, control_cost_weight)
+            terms[i, 0] = c_r
+            terms[i, 1] = c_phi
+            terms[i, 2] = tracking
+            terms[i, 3] = control
+        _info_values(i, X, U, ref_table, k[i], values[i])

@@ -201,6 +201,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         self._noise_std = np.asarray(self.noise_std)
         self._quant = np.asarray(self.quantization)
         self._inv_l2 = 1.0 / self.reward_length_scale**2
+        self._reward_clip = math.inf if self.reward_clip is None else self.reward_clip
         # kernel buffers (batch of one)
         self._X = np.zeros((1, N_STATE))
         self._h = np.full(1, self.Ts / 8.0)
@@ -252,6 +253,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         self._k[0] = 0
         self._kk = 0
         self._U[0] = 0.0
+        self._nev[0] = 0  # info["n_rhs_evals"] of the reset sample
         self._draw_noise()
         st = observe_into(self._X[0], ref0, self._noise[0], self._quant, self._obs[0], self._err[0])
         n = self.n_steps
@@ -293,10 +295,10 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
             return self._obs[0].copy(), 0.0, self._status_code != STATUS_OK, self._status_code == STATUS_OK, {}
         if self._has_noise:
             self._draw_noise()
-        st, e_r2, e_phi2, a2, nev, v = step_single(
+        st, c_r, c_phi, tracking, control, nev, v = step_single(
             a, self._u_max, self._X, self._h, self._U, self._P, self._ref_table, self._k, self._noise, self._quant,
             self.Ts, self.rtol, self.atol, self._obs, self._err, self._nev, self._status,
-            self._hist_x, self._hist_err, self._hist_u,
+            self._hist_x, self._hist_err, self._hist_u, self._inv_l2, self._reward_clip, self.control_cost_weight,
         )  # fmt: skip
         if st < 0:
             _check_action(a)  # raises, naming the offending values
@@ -308,12 +310,6 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         truncated = (not terminated) and k >= self.n_steps
         self._done = terminated or truncated
 
-        c_r = e_r2 * self._inv_l2
-        c_phi = e_phi2 * self._inv_l2
-        tracking = c_r + c_phi
-        if self.reward_clip is not None and tracking > self.reward_clip:
-            tracking = self.reward_clip
-        control = self.control_cost_weight * a2
         info = {
             "t": k * self.Ts,
             "k": k,

@@ -1,0 +1,255 @@
+"""The native batched env (sosmc_gym.vector_env): equal to N scalar envs, and Gymnasium's vector API."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from gymnasium.vector.utils import batch_space
+
+import sosmc_gym
+from sosmc_gym import PlantParams, RTRobotEnv
+from sosmc_gym.controllers import AdaptiveSOSMC
+from sosmc_gym.vector_env import RTRobotVectorEnv
+
+PLANTS = [
+    PlantParams(),
+    PlantParams(rigid=True),
+    PlantParams().with_tau_e(0.01),
+    PlantParams(theta1=12.0, theta3=7.0),
+    PlantParams().with_tau_m(0.02),
+    PlantParams(theta2=4.0, rigid=True),
+]
+
+
+def _same(a, b) -> bool:
+    """Values equal to 1e-12 (relative), None in the scalar env <-> NaN in the vector env."""
+    if a is None or b is None:
+        na = a is None or (isinstance(a, float) and math.isnan(a))
+        nb = b is None or (isinstance(b, float) and math.isnan(b))
+        return na and nb
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.shape != b.shape:
+        return False
+    both_nan = np.isnan(a) & np.isnan(b)
+    return bool(np.all(both_nan | np.isclose(a, b, rtol=1e-12, atol=1e-300)))
+
+
+def _compare_info(sync_info: dict, vec_info: dict, n: int, where: str) -> None:
+    for key, value in sync_info.items():
+        if key.startswith("_"):
+            continue
+        assert key in vec_info, f"{where}: key {key!r} missing from the vector info"
+        if isinstance(value, dict):  # final_info
+            _compare_info(value, vec_info[key], n, f"{where}/{key}")
+            continue
+        mask = sync_info["_" + key]
+        np.testing.assert_array_equal(vec_info["_" + key], mask, err_msg=f"{where}: mask of {key!r}")
+        for i in np.flatnonzero(mask):
+            assert _same(value[i], vec_info[key][i]), f"{where}: {key}[{i}] {value[i]!r} != {vec_info[key][i]!r}"
+    for key in vec_info:
+        if not key.startswith("_") and key not in sync_info:
+            assert not np.any(vec_info["_" + key]), f"{where}: extra key {key!r} set in the vector info"
+
+
+@pytest.mark.parametrize(
+    ("mode", "noise"),
+    [(AutoresetMode.NEXT_STEP, False), (AutoresetMode.NEXT_STEP, True), (AutoresetMode.SAME_STEP, False)],
+)
+def test_batch_equals_scalar_rollouts(mode: AutoresetMode, noise: bool) -> None:
+    """N scalar envs in a SyncVectorEnv and one RTRobotVectorEnv agree to 1e-12 at every step.
+
+    Mixed plants (rigid and with motors, several parameter sets), per-env seeds, rows driven
+    by SOSMC (reach the horizon and truncate) and rows driven by random actions (diverge and
+    terminate), over several autoresets; with and without measurement noise.
+    """
+    n = len(PLANTS)
+    kw = {"n_revolutions": 0.5}  # 100-step episodes: the metric window starts at k = 0
+    if noise:
+        kw["noise_std"] = (1e-5, 1e-5, 1e-4, 1e-4)
+    sync = SyncVectorEnv([lambda p=p: RTRobotEnv(plant=p, **kw) for p in PLANTS], autoreset_mode=mode)
+    vec = RTRobotVectorEnv(num_envs=n, plant=PLANTS, autoreset_mode=mode, **kw)
+    ctrl = AdaptiveSOSMC(gamma=100.0)
+    random_rows = np.array([False, True, False, True, False, False])
+    rng = np.random.default_rng(7)
+
+    o_s, i_s = sync.reset(seed=11)
+    o_v, i_v = vec.reset(seed=11)
+    np.testing.assert_array_equal(o_v, o_s)
+    _compare_info(i_s, i_v, n, "reset")
+    start = np.ones(n, dtype=bool)
+    n_term = n_trunc = 0
+    for t in range(260):
+        a = ctrl.predict(o_v, episode_start=start)[0]
+        a[random_rows] = rng.uniform(-1.0, 1.0, (int(random_rows.sum()), 2))
+        if t % 37 == 0:
+            a[0] = 3.0 * rng.standard_normal(2)  # outside [-1, 1]: clipped by both
+        o_s, r_s, te_s, tr_s, i_s = sync.step(a.copy())
+        o_v, r_v, te_v, tr_v, i_v = vec.step(a.copy())
+        where = f"step {t}"
+        np.testing.assert_array_equal(o_v, o_s, err_msg=where)
+        np.testing.assert_allclose(r_v, r_s, rtol=1e-12, atol=0, err_msg=where)
+        np.testing.assert_array_equal(te_v, te_s, err_msg=where)
+        np.testing.assert_array_equal(tr_v, tr_s, err_msg=where)
+        _compare_info(i_s, i_v, n, where)
+        if mode == AutoresetMode.SAME_STEP:
+            for i in np.flatnonzero(i_s.get("_final_obs", np.zeros(n, bool))):
+                np.testing.assert_array_equal(i_v["final_obs"][i], i_s["final_obs"][i])
+            start = te_v | tr_v
+        else:
+            start = te_v | tr_v  # the next step resets those rows: the controller restarts on it
+        n_term += int(te_v.sum())
+        n_trunc += int(tr_v.sum())
+    assert n_term >= 4, "some rows must diverge"
+    assert n_trunc >= 4, "some rows must reach the horizon"
+
+
+def test_make_vec_returns_the_native_env() -> None:
+    for env_id, rigid in (("RTRobot-v0", 0.0), ("RTRobotRigid-v0", 1.0)):
+        env = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
+        assert isinstance(env, RTRobotVectorEnv)
+        assert env.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+        np.testing.assert_array_equal(env.plant_array[:, 8], rigid)
+        env.close()
+    env = gym.make_vec("RTRobot-v0", num_envs=2, vectorization_mode="vector_entry_point", n_revolutions=1.0)
+    assert env.n_steps == 200
+
+
+def test_spaces_and_dtypes() -> None:
+    env = RTRobotVectorEnv(num_envs=5)
+    assert env.single_observation_space == RTRobotEnv().observation_space
+    assert env.single_action_space == RTRobotEnv().action_space
+    assert env.observation_space == batch_space(env.single_observation_space, 5)
+    assert env.action_space == batch_space(env.single_action_space, 5)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    obs2, r, te, tr, _ = env.step(env.action_space.sample())
+    assert env.observation_space.contains(obs2)
+    assert r.dtype == np.float64
+    assert r.shape == (5,)
+    assert te.dtype == np.bool_
+    assert tr.dtype == np.bool_
+    assert obs2 is not env._obs  # a fresh array each step
+
+
+def test_next_step_autoreset_contract() -> None:
+    """After a terminal step the row's next step is its reset: reset obs, reward 0, flags False."""
+    env = RTRobotVectorEnv(num_envs=2, n_revolutions=0.05)  # 10-step episodes
+    obs0, _ = env.reset(seed=0)
+    a = np.zeros((2, 2), dtype=np.float32)
+    a[1] = 1.0  # row 1 diverges eventually; row 0 (u = 0) drifts slowly
+    done_at = None
+    for t in range(10):
+        obs, r, te, tr, info = env.step(a)
+        if (te | tr).any():
+            done_at = t
+            break
+    assert done_at is not None
+    ended = te | tr
+    obs, r, te, tr, info = env.step(np.full((2, 2), 0.7, dtype=np.float32))
+    np.testing.assert_array_equal(obs[ended], obs0[ended])
+    np.testing.assert_array_equal(r[ended], 0.0)
+    assert not te[ended].any()
+    assert not tr[ended].any()
+    np.testing.assert_array_equal(info["k"][ended], 0)
+    assert not info["_reward/tracking"][ended].any()
+
+
+def test_truncation_at_horizon_and_metric_info() -> None:
+    """With SOSMC the benchmark's rows reach k = 400 and report the scalar env's rms_r, rms_phi."""
+    n = 3
+    env = RTRobotVectorEnv(num_envs=n)
+    ctrl = AdaptiveSOSMC(gamma=100.0)
+    obs, _ = env.reset(seed=0)
+    for k in range(400):
+        obs, _, te, tr, info = env.step(ctrl.act(obs))
+        assert not te.any()
+        assert tr.all() == (k == 399)
+    ref = sosmc_gym.evaluate(AdaptiveSOSMC(gamma=100.0))
+    np.testing.assert_allclose(info["rms_r"], ref.rms_r, rtol=1e-12)
+    np.testing.assert_allclose(info["rms_phi"], ref.rms_phi, rtol=1e-12)
+    assert info["_rms_r"].all()
+    np.testing.assert_array_equal(info["episode_n_rhs_evals"], ref.n_rhs_evals)
+
+
+def test_domain_randomization_per_env_plants() -> None:
+    """Per-row plants in one batch: each row equals the scalar env with its plant."""
+    rng = np.random.default_rng(3)
+    plants = [
+        PlantParams(theta1=float(rng.uniform(12, 18))).with_tau_e(float(rng.uniform(1e-3, 5e-3))) for _ in range(4)
+    ]
+    env = RTRobotVectorEnv(num_envs=4, plant=plants)
+    np.testing.assert_array_equal(env.plant_array, np.array([p.as_array() for p in plants]))
+    ctrl = AdaptiveSOSMC(gamma=10.0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(400):
+        obs, _, _, _, info = env.step(ctrl.act(obs))
+    for i, p in enumerate(plants):
+        ref = sosmc_gym.evaluate(AdaptiveSOSMC(gamma=10.0), plant=p)
+        assert info["rms_r"][i] == pytest.approx(ref.rms_r, rel=1e-12)
+    # options["plant"] replaces the plants of the reset rows only
+    mask = np.array([True, False, False, True])
+    env.reset(options={"plant": PlantParams(rigid=True), "reset_mask": mask})
+    np.testing.assert_array_equal(env.plant_array[:, 8], [1.0, 0.0, 0.0, 1.0])
+    env.reset(options={"plant": env.plant_array * np.array([1.0] * 8 + [0.0])})
+    np.testing.assert_array_equal(env.plant_array[:, 8], 0.0)
+
+
+def test_seeding_and_determinism() -> None:
+    kw = {"num_envs": 3, "noise_std": (1e-4, 1e-4, 1e-3, 1e-3)}
+    a = RTRobotVectorEnv(**kw)
+    b = RTRobotVectorEnv(**kw)
+    oa, _ = a.reset(seed=5)
+    ob, _ = b.reset(seed=[5, 6, 7])
+    np.testing.assert_array_equal(oa, ob)
+    assert not np.array_equal(oa[0], oa[1])  # per-row generators
+    act = np.zeros((3, 2), dtype=np.float32)
+    for _ in range(20):
+        np.testing.assert_array_equal(a.step(act)[0], b.step(act)[0])
+    with pytest.raises(ValueError, match="num_envs=3 entries"):
+        a.reset(seed=[1, 2])
+
+
+def test_reset_mask_and_initial_state_options() -> None:
+    env = RTRobotVectorEnv(num_envs=3)
+    obs0, _ = env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.full((3, 2), 0.1, dtype=np.float32))
+    mask = np.array([False, True, False])
+    obs, info = env.reset(options={"reset_mask": mask, "q0": (0.7, 0.1)})
+    np.testing.assert_array_equal(info["_k"], mask)
+    assert env._k.tolist() == [5, 0, 5]
+    assert obs[1, 0] == pytest.approx(0.7)
+    assert obs[1, 1] == pytest.approx(0.1)
+    assert obs[1, 10] == pytest.approx(obs0[1, 4] - 0.7, abs=1e-7)  # rbar = r_d - r
+    with pytest.raises(ValueError, match="reset_mask"):
+        env.reset(options={"reset_mask": np.zeros(3, dtype=bool)})
+    with pytest.raises(ValueError, match=r"Unknown reset options \['bogus'\]"):
+        env.reset(options={"bogus": 1})
+
+
+def test_bad_input_errors() -> None:
+    env = RTRobotVectorEnv(num_envs=2)
+    with pytest.raises(ValueError, match="Call reset"):
+        env.step(np.zeros((2, 2)))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(2, 2\)"):
+        env.step(np.zeros(2))
+    with pytest.raises(ValueError, match=r"rows \[1\]"):
+        env.step(np.array([[0.0, 0.0], [np.nan, 0.0]]))
+    with pytest.raises(ValueError, match="numeric"):
+        env.step(np.array([["a", "b"], ["c", "d"]]))
+    with pytest.raises(ValueError, match="num_envs"):
+        RTRobotVectorEnv(num_envs=0)
+    with pytest.raises(ValueError, match="one PlantParams per env"):
+        RTRobotVectorEnv(num_envs=3, plant=[PlantParams()] * 2)
+    with pytest.raises(ValueError, match="Available: \\['NextStep', 'SameStep'\\]"):
+        RTRobotVectorEnv(num_envs=1, autoreset_mode="Disabled")
+    with pytest.raises(ValueError, match="Ts must divide"):
+        RTRobotVectorEnv(num_envs=1, Ts=0.003)
