@@ -1,0 +1,99 @@
+"""``sosmc-gym leaderboard``: rank every policy on the versioned scenario suite.
+
+Runs the reference controllers, the ILC policy, every shipped RL agent and the user's
+``--policy`` entries on every scenario of :mod:`sosmc_gym.scenarios`, prints the ranking and
+writes ``leaderboard.{md,csv,json}`` plus PNG plots into ``--out`` (a new ``DIR-2``, ``DIR-3``
+... if ``DIR`` already holds a result, unless ``--force``).
+
+Loading a Stable-Baselines3 model file (``--policy model.zip``, or a shipped agent) unpickles
+it, which can run arbitrary code: only the shipped models and the files you name are loaded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from ..errors import SosmcError
+from ..scenarios import SCENARIOS, get_scenario
+
+#: Terminal width [characters] from which the table shows one column per scenario.
+FULL_TABLE_WIDTH = 170
+
+#: Default output directory.
+DEFAULT_OUT = "leaderboard-results"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", "-o", type=Path, default=Path(DEFAULT_OUT),
+                   help="directory for leaderboard.{md,csv,json} and the PNGs; if it already holds a result, "
+                        "a new DIR-2, DIR-3, ... is used unless --force")  # fmt: skip
+    p.add_argument("--force", action="store_true", help="overwrite an existing result in --out")
+    p.add_argument("--policy", "-p", action="append", default=[], metavar="SPEC",
+                   help="extra policy to rank (repeatable): 'module:callable' or an SB3 model file .zip "
+                        "(WARNING: loading a model unpickles it and can run code: trusted files only)")  # fmt: skip
+    p.add_argument("--scenario", "-s", action="append", default=None, metavar="NAME",
+                   help=f"run only these scenarios (repeatable); one of {list(SCENARIOS)}")
+    p.add_argument("--no-agents", action="store_true", help="skip the shipped RL agents")
+    p.add_argument("--jobs", "-j", type=int, default=2, help="worker processes (1: run in this process)")
+    p.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..leaderboard import default_policies, parse_user_policy, run_leaderboard
+    from ..leaderboard.output import resolve_out_dir, rich_table, write_results
+
+    console = Console()
+    err = Console(stderr=True)
+    scenarios = list(SCENARIOS.values()) if not args.scenario else [get_scenario(n) for n in args.scenario]
+    if args.jobs < 1:
+        raise SosmcError(f"--jobs must be >= 1, got {args.jobs}")
+    specs, skipped = default_policies(include_agents=not args.no_agents)
+    for text in args.policy:
+        spec = parse_user_policy(text)
+        if spec.label in [s.label for s in specs]:
+            raise SosmcError(f"policy {spec.label!r} is already in the leaderboard")
+        specs.append(spec)
+    if args.no_agents:
+        skipped.append({"label": "RL agents", "reason": "--no-agents"})
+    out_dir = resolve_out_dir(args.out, force=args.force)
+    if out_dir != args.out:
+        err.print(f"[yellow]{args.out} already holds a result; writing to {out_dir} (use --force to overwrite)")
+    for s in skipped:
+        err.print(f"[yellow]skipped {s['label']}: {s['reason']}")
+
+    n_runs = sum(len(e.seeds) for e in scenarios)
+    columns = (TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TimeElapsedColumn())  # fmt: skip
+    with Progress(*columns, console=err, disable=args.no_progress, transient=True) as bar:
+        task = bar.add_task(f"{len(specs)} policies x {n_runs} runs", total=len(specs) * n_runs)
+        lb = run_leaderboard(specs, scenarios, jobs=args.jobs, skipped=skipped,
+                             progress=lambda done, total: bar.update(task, completed=done, total=total),
+                             argv=["sosmc-gym", *sys.argv[1:]])  # fmt: skip
+    plots: list[Path] = []
+    if not args.no_plots:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            err.print("[yellow]no plots: matplotlib is not installed (pip install sosmc-gym[plots])")
+        else:
+            from ..leaderboard.plots import make_plots
+            from ..leaderboard.policies import REFERENCE_LABEL
+
+            plots = make_plots(lb.report, lb.episodes, out_dir, REFERENCE_LABEL)
+    paths = write_results(out_dir, lb.report, [p.name for p in plots])
+    if not console.is_terminal:  # piped or captured: print the full table without wrapping
+        console = Console(width=max(console.width, FULL_TABLE_WIDTH))
+    compact = console.width < FULL_TABLE_WIDTH
+    console.print(rich_table(lb.report, compact=compact))
+    if compact:
+        console.print(f"(narrow terminal: every scenario's column is in {out_dir / 'leaderboard.md'})")
+    prov = lb.report["provenance"]
+    console.print(f"{len(lb.episodes)} episodes in {prov['wall_time_s']:.1f} s with {args.jobs} worker(s); "
+                  f"wrote {', '.join(str(p) for p in [*paths, *(out_dir / p.name for p in plots)])}")  # fmt: skip
+    return 0

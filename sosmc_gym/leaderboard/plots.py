@@ -1,0 +1,157 @@
+"""Leaderboard figures (PNG, next to the tables); needs matplotlib (``pip install sosmc-gym[plots]``).
+
+- ``leaderboard_rms.png``: one panel per suite entry, a bar per policy with its RMS
+  ``hypot(rms_r, rms_phi)`` [m] on a log axis (the randomized set: the mean over the draws,
+  with the worst case as a tick); a diverged run is a hatched red bar up to the panel's top.
+- ``leaderboard_xy.png``: the end-effector path ``(r cos phi, r sin phi)`` of the best-ranked
+  policy against adaptive SOSMC gamma = 100 and the desired path on the nominal scenario,
+  with the tracking error ``hypot(r_d - r, r_d (phi_d - phi))`` over time below.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .output import write_atomic
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: Path) -> Path:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    write_atomic(path, buf.getvalue())
+    return path
+
+
+def plot_rms_bars(report: dict[str, Any], path: Path) -> Path:
+    """Per-entry bar chart of each policy's RMS (log scale); returns ``path``."""
+    plt = _pyplot()
+    entries = [e["name"] for e in report["suite"]]
+    policies = report["policies"]
+    labels = [p["label"] for p in policies]
+    n = len(entries)
+    ncol = min(5, n)
+    nrow = math.ceil(n / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 0.28 * len(labels) * nrow + 1.5 * nrow),
+                             sharey=True, squeeze=False)  # fmt: skip
+    y = np.arange(len(labels))
+    colors = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(labels), 2)))
+    for ax, name in zip(axes.flat, entries, strict=False):
+        vals = []
+        worst = []
+        div = []
+        for p in policies:
+            e = p["scenarios"][name]
+            vals.append(e["rms_mean"])
+            worst.append(e["rms_worst"])
+            div.append(e["n_diverged"] > 0)
+        finite = [v for v in vals + worst if v is not None]
+        top = max(finite) * 3 if finite else 1.0
+        bottom = min(finite) / 3 if finite else 1e-6
+        for i, (v, w, d) in enumerate(zip(vals, worst, div, strict=True)):
+            if v is None:  # every run diverged
+                ax.barh(i, top - bottom, left=bottom, color="none", edgecolor="tab:red", hatch="///")
+                ax.text(bottom * 1.1, i, "diverged", va="center", fontsize=7, color="tab:red")
+                continue
+            ax.barh(i, v - bottom, left=bottom, color=colors[i])
+            if d:
+                ax.text(v * 1.1, i, "some diverged", va="center", fontsize=6, color="tab:red")
+            elif w is not None and w != v:
+                ax.plot([w], [i], marker="|", color="k", markersize=8)
+        ax.set_xscale("log")
+        ax.set_xlim(bottom, top)
+        ax.set_title(name, fontsize=9)
+        ax.tick_params(axis="x", labelsize=7)
+        ax.set_yticks(y, labels, fontsize=7)
+        ax.grid(axis="x", which="both", alpha=0.3)
+    axes.flat[0].invert_yaxis()  # shared y: the best-ranked policy on top everywhere
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    fig.supxlabel("RMS hypot(rms_r, rms_phi) [m] (randomized: mean, | = worst)", fontsize=9)
+    fig.suptitle(f"sosmc-gym leaderboard, suite {report['provenance']['suite_version']}", fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+    return path
+
+
+def plot_xy(series: dict[str, dict[str, Any]], best: str, reference: str, path: Path) -> Path:
+    """xy tracking picture of ``best`` against ``reference`` on the nominal scenario.
+
+    Parameters
+    ----------
+    series : dict of str to dict
+        Policy label -> ``{"t", "q", "q_d"}`` (lists or arrays: (K+1,), (K+1, 2), (K+1, 2)).
+    best, reference : str
+        Labels to draw (``best`` may equal ``reference``).
+    path : Path
+        Output PNG.
+    """
+    plt = _pyplot()
+    fig, (ax, ax_e) = plt.subplots(1, 2, figsize=(11, 4.6), gridspec_kw={"width_ratios": [1, 1.3]})
+    drawn = []
+    for label, style in ((reference, {"color": "tab:blue", "lw": 1.2}), (best, {"color": "tab:orange", "lw": 1.2,
+                                                                                "ls": "--"})):  # fmt: skip
+        if label in drawn or label not in series:
+            continue
+        drawn.append(label)
+        s = series[label]
+        t = np.asarray(s["t"])
+        q = np.asarray(s["q"])
+        q_d = np.asarray(s["q_d"])
+        if not drawn[:-1]:  # desired path once
+            ax.plot(q_d[:, 0] * np.cos(q_d[:, 1]), q_d[:, 0] * np.sin(q_d[:, 1]), color="k", lw=3, alpha=0.25,
+                    label="desired")  # fmt: skip
+        ax.plot(q[:, 0] * np.cos(q[:, 1]), q[:, 0] * np.sin(q[:, 1]), label=label, **style)
+        n = min(len(t), len(q))
+        err = np.hypot(q_d[:n, 0] - q[:n, 0], q_d[:n, 0] * (q_d[:n, 1] - q[:n, 1]))
+        ax_e.semilogy(t[:n], np.maximum(err, 1e-9), label=label, **style)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("nominal scenario: end-effector path")
+    ax.legend(fontsize=8)
+    ax_e.set_xlabel("t [s]")
+    ax_e.set_ylabel("|error| = hypot(r_d - r, r_d (phi_d - phi)) [m]")
+    ax_e.set_title("tracking error (metric: last revolution)")
+    ax_e.grid(alpha=0.3, which="both")
+    ax_e.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+    return path
+
+
+def make_plots(report: dict[str, Any], episodes: Sequence[Any], out_dir: Path, reference: str) -> list[Path]:
+    """Both figures into ``out_dir``; returns their paths (the xy picture only with nominal results)."""
+    out_dir = Path(out_dir)
+    paths = [plot_rms_bars(report, out_dir / "leaderboard_rms.png")]
+    series = {ep.policy: ep.series for ep in episodes if ep.scenario == "nominal" and ep.series and not ep.error}
+    ranked = [p["label"] for p in report["policies"]]
+    if not ranked:
+        return paths
+    if ranked[0] != reference:
+        best: str | None = ranked[0]
+    else:  # the reference leads: draw it against the runner-up
+        best = next((lab for lab in ranked[1:] if lab in series), None)
+    if series and reference in series and best is not None:
+        paths.append(plot_xy(series, best, reference, out_dir / "leaderboard_xy.png"))
+    return paths
+
+
+__all__ = ["make_plots", "plot_rms_bars", "plot_xy"]
