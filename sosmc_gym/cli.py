@@ -15,6 +15,7 @@ from collections.abc import Sequence
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("sosmc_gym.commands.evaluate", "run reference controllers on the benchmark and print rms_r, rms_phi"),
+    "leaderboard": ("sosmc_gym.commands.leaderboard", "rank every policy on the scenario suite; write md/csv/json"),
     "speed": ("sosmc_gym.commands.speed", "measure env steps per second against Gymnasium's Pendulum-v1"),
 }
 
