@@ -253,3 +253,51 @@ def test_bad_input_errors() -> None:
         RTRobotVectorEnv(num_envs=1, autoreset_mode="Disabled")
     with pytest.raises(ValueError, match="Ts must divide"):
         RTRobotVectorEnv(num_envs=1, Ts=0.003)
+
+
+def test_sb3_adapter_equals_dummy_vec_env() -> None:
+    """The SB3 adapter steps like SB3's DummyVecEnv over scalar envs (same-step autoreset, terminal_observation)."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sosmc_gym.sb3_vec import make_sb3_vec_env
+
+    plants = PLANTS[:4]
+    kw = {"n_revolutions": 0.25}
+    ours = make_sb3_vec_env(4, seed=3, plant=plants, **kw)
+    ref = DummyVecEnv([lambda p=p: RTRobotEnv(plant=p, **kw) for p in plants])
+    ref.seed(3)
+    np.testing.assert_array_equal(ours.reset(), ref.reset())
+    rng = np.random.default_rng(0)
+    n_done = 0
+    for _ in range(120):
+        a = rng.uniform(-0.3, 0.3, (4, 2)).astype(np.float32)
+        o1, r1, d1, i1 = ours.step(a)
+        o2, r2, d2, i2 = ref.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_allclose(r1, r2, rtol=1e-6)  # SB3 buffers rewards as float32
+        np.testing.assert_array_equal(d1, d2)
+        for i in np.flatnonzero(d1):
+            n_done += 1
+            np.testing.assert_array_equal(i1[i]["terminal_observation"], i2[i]["terminal_observation"])
+            assert i1[i]["TimeLimit.truncated"] == i2[i]["TimeLimit.truncated"]
+            assert _same(i1[i]["rms_r"], i2[i]["rms_r"])
+    assert n_done >= 4
+    assert ours.get_attr("Ts") == [0.01] * 4
+    assert ours.env_is_wrapped(object) == [False] * 4
+
+
+def test_sb3_adapter_smoke_training() -> None:
+    """PPO trains on the native batched env through the adapter."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    from sosmc_gym.sb3_vec import SB3VecEnvAdapter, make_sb3_vec_env
+
+    venv = make_sb3_vec_env(8, seed=0, n_revolutions=0.25, reward_clip=100.0)
+    assert isinstance(venv, SB3VecEnvAdapter)
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=512)
+    assert model.num_timesteps >= 512
+    action, _ = model.predict(venv.reset(), deterministic=True)
+    assert action.shape == (8, 2)
