@@ -16,6 +16,7 @@ from collections.abc import Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("sosmc_gym.commands.evaluate", "run reference controllers on the benchmark and print rms_r, rms_phi"),
     "leaderboard": ("sosmc_gym.commands.leaderboard", "rank every policy on the scenario suite; write md/csv/json"),
+    "reproduce": ("sosmc_gym.commands.reproduce", "reproduce the paper: Figs. 2 to 5, CSVs, report.md with the claims"),
     "speed": ("sosmc_gym.commands.speed", "measure env steps per second against Gymnasium's Pendulum-v1"),
 }
 

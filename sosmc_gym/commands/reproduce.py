@@ -1,0 +1,73 @@
+"""``sosmc-gym reproduce``: run the paper's experiments (Figs. 2 to 5), evaluate its claims, write a report."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+
+from rich.console import Console
+from rich.table import Table
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from ..reproduce import DEFAULT_REVOLUTIONS, GRIDS
+
+    p.add_argument(
+        "--out",
+        "-o",
+        required=True,
+        metavar="DIR",
+        help="output directory (CSV, PNG, claims.json, report.md); must be new or empty",
+    )
+    p.add_argument("--force", action="store_true", help="overwrite the reproduction's files in a non-empty DIR")
+    p.add_argument(
+        "--grid",
+        default="paper",
+        choices=sorted(GRIDS),
+        help="sweep values: 'paper' (the default reproduction) or 'quick' (a reduced grid)",
+    )
+    p.add_argument(
+        "--revolutions",
+        type=int,
+        default=DEFAULT_REVOLUTIONS,
+        metavar="N",
+        help="horizon of the extended-horizon experiment in revolutions (metric over the last one); "
+        "0 skips it. Figs. 2 to 5 always use the paper's 2 revolutions",
+    )
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: the available CPUs)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures (no matplotlib needed)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..reproduce import reproduce
+
+    command = "sosmc-gym reproduce " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else None
+    rep = reproduce(
+        args.out,
+        grid=args.grid,
+        revolutions=args.revolutions,
+        workers=args.workers,
+        force=args.force,
+        progress=not args.no_progress,
+        make_figures=not args.no_figures,
+        command=command,
+    )
+    console = Console()
+    table = Table(title="Claims of the paper, evaluated from the data (details in report.md)")
+    table.add_column("claim")
+    table.add_column("verdict")
+    table.add_column("numbers", overflow="fold")
+    colors = {"holds": "green", "partly holds": "yellow", "does not hold": "red"}
+    for c in rep.claims:
+        key = f"({c.key})" if len(c.key) == 1 else c.key
+        table.add_row(key, f"[{colors.get(c.verdict, 'white')}]{c.verdict}[/]", c.summary)
+    console.print(table)
+    m = rep.meta
+    console.print(
+        f"{rep.n_runs} runs ({m['n_grid_runs']} grid, {m['n_bisection_runs']} bisection) on {m['workers']} "
+        f"workers in [bold]{rep.wall_time:.1f} s[/bold] (load average {m['load_before']:.2f} -> "
+        f"{m['load_after']:.2f}); results in {rep.out_dir}/ (report.md)"
+    )
+    return 0
