@@ -1,0 +1,106 @@
+"""``sosmc-gym plot``: diagnostic plots of one episode of a reference controller.
+
+The episode options (:func:`add_episode_arguments`, :func:`episode_from_args`) are shared
+with ``sosmc-gym video``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ..controllers import CONTROLLERS, ReferenceController, make_controller
+from ..errors import SosmcError
+from ..params import PlantParams
+from ..trajectories import TRAJECTORIES
+
+EXAMPLES = """\
+examples:
+  sosmc-gym plot                                   # adaptive SOSMC, gamma=100, on the circle
+  sosmc-gym plot --policy kelly --out kelly.png
+  sosmc-gym plot --policy sosmc --gamma 0 --alpha 0.6 --tau-e 0.005
+"""
+
+
+def add_episode_arguments(p: argparse.ArgumentParser, default_policy: str = "sosmc") -> None:
+    """Options that choose the policy, the plant and the path of one episode."""
+    g = p.add_argument_group("episode")
+    g.add_argument("--policy", "-p", default=default_policy, metavar="NAME",
+                   help=f"reference controller, one of: {', '.join(sorted(CONTROLLERS))}")
+    g.add_argument("--gamma", type=float, default=None,
+                   help="adaptation gain scale, Gamma = gamma diag(10, 1, 1) (default: the controller's own)")
+    g.add_argument("--alpha", type=float, default=1.0,
+                   help="initial-estimate scale, theta_hat(0) = alpha [15, 5, 25/3]")
+    g.add_argument("--trajectory", "-t", default="circle", metavar="NAME",
+                   help=f"desired path, one of: {', '.join(sorted(TRAJECTORIES))}")
+    g.add_argument("--revolutions", type=float, default=2.0, help="episode length in revolutions of the path")
+    g.add_argument("--tau-e", type=float, default=None, metavar="S",
+                   help="motor electrical time constant [s], varies L (default: Table 2, 2.5 ms)")
+    g.add_argument("--tau-m", type=float, default=None, metavar="S",
+                   help="motor mechanical time constant [s], varies k_m (default: Table 2, 8.8 ms)")
+    g.add_argument("--rigid", action="store_true", help="simulate without motor dynamics (f = u)")
+    g.add_argument("--seed", type=int, default=0, help="seed of env.reset (matters only with measurement noise)")
+
+
+def episode_from_args(args: argparse.Namespace) -> tuple[ReferenceController, dict[str, Any]]:
+    """The controller and the environment arguments the episode options describe.
+
+    Raises
+    ------
+    ValueError
+        For an unknown controller or trajectory name (the message lists the valid ones)
+        or an invalid number.
+    """
+    if args.policy not in CONTROLLERS:
+        raise SosmcError(f"Unknown controller {args.policy!r}. Available: {sorted(CONTROLLERS)}")
+    if args.trajectory not in TRAJECTORIES:
+        raise SosmcError(f"Unknown trajectory {args.trajectory!r}. Available: {sorted(TRAJECTORIES)}")
+    kwargs: dict[str, Any] = {"alpha": args.alpha}
+    if args.gamma is not None:
+        if args.policy == "pd":
+            raise SosmcError("--gamma does not apply to 'pd' (no adaptation)")
+        kwargs["gamma"] = args.gamma
+    controller = make_controller(args.policy, **kwargs)  # --gamma overrides a name's fixed gamma
+    plant = PlantParams(rigid=args.rigid)
+    if args.tau_e is not None:
+        plant = plant.with_tau_e(args.tau_e)
+    if args.tau_m is not None:
+        plant = plant.with_tau_m(args.tau_m)
+    env_kwargs = {"plant": plant, "trajectory": args.trajectory, "n_revolutions": args.revolutions}
+    return controller, env_kwargs
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = EXAMPLES
+    add_episode_arguments(p)
+    g = p.add_argument_group("output")
+    g.add_argument("--out", "-o", default="episode.png", metavar="FILE",
+                   help="figure file; the suffix picks the format: .png, .pdf or .svg")
+    g.add_argument("--dpi", type=int, default=110, help="resolution of PNG output [dots per inch]")
+    g.add_argument("--error-gain", type=float, default=None, metavar="G",
+                   help="magnification of the tracking error in the xy panel (default: automatic, 1-2-5 steps)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from ..plotting import PLOT_FORMATS, check_output_path, rollout_with_internals, save_episode_plot
+
+    controller, env_kwargs = episode_from_args(args)
+    out = check_output_path(args.out, PLOT_FORMATS)  # fail before simulating
+    if args.error_gain is not None and not args.error_gain > 0:
+        raise SosmcError(f"--error-gain must be > 0, got {args.error_gain!r}")
+    console = Console(stderr=True)
+    with console.status(f"simulating {args.policy} and drawing the figure ..."):
+        ro = rollout_with_internals(controller, seed=args.seed, **env_kwargs)
+        path = save_episode_plot(ro, out, dpi=args.dpi, error_gain=args.error_gain)
+    res = ro.result
+    if res.diverged:
+        summary = f"diverged at t = {res.divergence_time:.2f} s ({res.reason})"
+    elif res.rms_r is not None and res.rms_phi is not None:
+        summary = f"rms_r = {res.rms_r:.3e} m, rms_phi = {res.rms_phi:.3e} m"
+    else:
+        summary = "episode not finished"
+    print(f"{ro.label}: {summary}")
+    print(f"wrote {path}")
+    return 0

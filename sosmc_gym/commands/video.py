@@ -1,0 +1,171 @@
+"""``sosmc-gym video``: watch a reference controller drive the RT-robot (mp4, GIF or a window)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from ..errors import SosmcError
+from .plot import add_episode_arguments, episode_from_args
+
+EXAMPLES = """\
+examples:
+  sosmc-gym video                                  # adaptive SOSMC on the circle -> rtrobot.mp4
+  sosmc-gym video --window                         # the same, live in a window
+  sosmc-gym video --policy kelly --out kelly.gif --speed 0.5
+"""
+
+#: Seconds the last frame is held at the end of a file, so its readouts can be read.
+HOLD_LAST = 0.5
+
+
+class _WindowClosed(Exception):
+    """The user closed the window: stop the episode."""
+
+
+class _FrameGrabber:
+    """Policy wrapper that draws the env before each action, then delegates to the controller."""
+
+    def __init__(self, controller: Any, env: Any, counts: Counter[int], sink: Any, progress: Any) -> None:
+        self.controller = controller
+        self.env = env
+        self.counts = counts
+        self.sink = sink
+        self.progress = progress
+
+    def __getattr__(self, name: str) -> Any:
+        if name in ("controller", "env", "counts", "sink", "progress"):
+            raise AttributeError(name)
+        return getattr(self.controller, name)
+
+    def grab(self) -> None:
+        k = int(self.env.unwrapped._kk)
+        for _ in range(self.counts.get(k, 0)):
+            self.sink()
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        self.grab()
+        self.progress()
+        return self.controller.predict(observation, state, episode_start, deterministic)
+
+
+def frame_schedule(n_steps: int, Ts: float, fps: float, speed: float) -> Counter[int]:
+    """How many video frames show each sample ``k = 0 .. n_steps``.
+
+    Frame ``i`` plays at ``i / fps`` s and shows simulated time ``i speed / fps``, i.e. the
+    nearest sample ``k = round(i speed / (fps Ts))``; in slow motion a sample fills several
+    frames.
+
+    Parameters
+    ----------
+    n_steps : int
+        Samples in the episode.
+    Ts : float
+        Sample time [s].
+    fps : float
+        Frames per second of the video [1/s].
+    speed : float
+        Playback speed relative to real time [1].
+    """
+    step = speed / (fps * Ts)
+    n_frames = math.floor(n_steps / step + 1e-9) + 1
+    ks = np.rint(np.arange(n_frames) * step).astype(int)
+    return Counter(int(k) for k in ks if k <= n_steps)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = EXAMPLES
+    add_episode_arguments(p)
+    g = p.add_argument_group("video")
+    g.add_argument("--out", "-o", default="rtrobot.mp4", metavar="FILE",
+                   help="video file: .mp4 or .webm (ffmpeg, from imageio-ffmpeg), or .gif; "
+                        "without an ffmpeg encoder a .gif is written instead")
+    g.add_argument("--window", "-w", action="store_true",
+                   help="show the robot live in a window instead of writing a file")
+    g.add_argument("--fps", type=float, default=50.0, help="frames per second of the video or window [1/s]")
+    g.add_argument("--speed", type=float, default=1.0,
+                   help="playback speed relative to real time (0.25: four times slower)")
+    g.add_argument("--error-gain", type=float, default=200.0, metavar="G",
+                   help="magnification of the tracking error in the orange trace (0 hides it)")
+    g.add_argument("--size", default="640x480", metavar="WxH", help="frame size in pixels")
+
+
+def _parse_size(s: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in s.lower().split("x"))
+    except ValueError:
+        raise SosmcError(f"--size must look like 640x480 (width x height in px), got {s!r}") from None
+    return w, h
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from ..env import RTRobotEnv
+    from ..evaluation import evaluate
+    from ..plotting import _label
+    from ..rendering import RTRobotRenderer, VideoWriter, ffmpeg_available
+
+    controller, env_kwargs = episode_from_args(args)
+    width, height = _parse_size(args.size)
+    if not (math.isfinite(args.fps) and args.fps > 0):
+        raise SosmcError(f"--fps must be > 0, got {args.fps!r}")
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        raise SosmcError(f"--speed must be > 0, got {args.speed!r}")
+    if not (math.isfinite(args.error_gain) and args.error_gain >= 0):
+        raise SosmcError(f"--error-gain must be >= 0, got {args.error_gain!r}")
+    env = RTRobotEnv(**env_kwargs)
+    label = _label(controller)
+    renderer = RTRobotRenderer(env, width=width, height=height, error_gain=args.error_gain, label=label,
+                               fps=args.fps)
+    counts = frame_schedule(env.n_steps, env.Ts, args.fps, args.speed)
+    writer = None
+    if args.window:
+        def sink() -> None:
+            renderer.show()
+            if renderer.window_closed():
+                raise _WindowClosed
+    else:
+        if not ffmpeg_available() and not str(args.out).lower().endswith(".gif"):
+            print("no ffmpeg encoder found (pip install imageio-ffmpeg): writing an animated GIF instead")
+        writer = VideoWriter(args.out, fps=args.fps)
+
+        def sink() -> None:
+            writer.append(renderer.frame())
+
+    columns = (TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TimeRemainingColumn())
+    try:
+        with Progress(*columns, transient=True) as progress:
+            task = progress.add_task("simulating and drawing" if writer else "playing", total=env.n_steps)
+            grabber = _FrameGrabber(controller, env, counts, sink, lambda: progress.advance(task))
+            try:
+                result = evaluate(grabber, env=env, seed=args.seed)
+            except _WindowClosed:
+                print("window closed")
+                return 0
+            grabber.grab()  # the final sample (or the sample where it diverged)
+            if writer is not None:
+                for _ in range(round(HOLD_LAST * args.fps)):
+                    sink()
+                progress.update(task, description="encoding")
+                n_frames = writer.n_frames
+                path = writer.close()
+                writer = None
+    finally:
+        if writer is not None:
+            writer.close()
+        renderer.close()
+    if result.diverged:
+        print(f"{label}: diverged at t = {result.divergence_time:.2f} s ({result.reason})")
+    elif result.rms_r is not None and result.rms_phi is not None:
+        print(f"{label}: rms_r = {result.rms_r:.3e} m, rms_phi = {result.rms_phi:.3e} m")
+    if not args.window:
+        print(f"wrote {path} ({n_frames} frames, {n_frames / args.fps:.1f} s at {args.fps:g} fps, "
+              f"speed {args.speed:g}x)")
+    return 0
