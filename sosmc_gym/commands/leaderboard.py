@@ -39,6 +39,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", "-s", action="append", default=None, metavar="NAME",
                    help=f"run only these scenarios (repeatable); one of {list(SCENARIOS)}")
     p.add_argument("--no-agents", action="store_true", help="skip the shipped RL agents")
+    p.add_argument("--no-ilc", action="store_true", help="skip the ILC policy (it learns on every scenario first)")
     p.add_argument("--jobs", "-j", type=int, default=2, help="worker processes (1: run in this process)")
     p.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -49,11 +50,11 @@ def run(args: argparse.Namespace) -> int:
     from ..leaderboard.output import resolve_out_dir, rich_table, write_results
 
     console = Console()
-    err = Console(stderr=True)
+    err = Console(stderr=True, soft_wrap=True)
     scenarios = list(SCENARIOS.values()) if not args.scenario else [get_scenario(n) for n in args.scenario]
     if args.jobs < 1:
         raise SosmcError(f"--jobs must be >= 1, got {args.jobs}")
-    specs, skipped = default_policies(include_agents=not args.no_agents)
+    specs, skipped = default_policies(include_agents=not args.no_agents, include_ilc=not args.no_ilc)
     for text in args.policy:
         spec = parse_user_policy(text)
         if spec.label in [s.label for s in specs]:
@@ -61,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
         specs.append(spec)
     if args.no_agents:
         skipped.append({"label": "RL agents", "reason": "--no-agents"})
+    if args.no_ilc:
+        skipped.append({"label": "ILC", "reason": "--no-ilc"})
     out_dir = resolve_out_dir(args.out, force=args.force)
     if out_dir != args.out:
         err.print(f"[yellow]{args.out} already holds a result; writing to {out_dir} (use --force to overwrite)")

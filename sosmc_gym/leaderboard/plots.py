@@ -4,8 +4,9 @@
   ``hypot(rms_r, rms_phi)`` [m] on a log axis (the randomized set: the mean over the draws,
   with the worst case as a tick); a diverged run is a hatched red bar up to the panel's top.
 - ``leaderboard_xy.png``: the end-effector path ``(r cos phi, r sin phi)`` of the best-ranked
-  policy against adaptive SOSMC gamma = 100 and the desired path on the nominal scenario,
-  with the tracking error ``hypot(r_d - r, r_d (phi_d - phi))`` over time below.
+  policy against adaptive SOSMC gamma = 100 and the desired path on the nominal scenario
+  (last revolution, the error magnified by a power of ten), with the tracking error
+  ``hypot(r_d - r, r_d (phi_d - phi))`` over time below.
 """
 
 from __future__ import annotations
@@ -90,7 +91,14 @@ def plot_rms_bars(report: dict[str, Any], path: Path) -> Path:
     return path
 
 
-def plot_xy(series: dict[str, dict[str, Any]], best: str, reference: str, path: Path) -> Path:
+def _xy(q: np.ndarray) -> np.ndarray:
+    """End-effector position ``[x, y]`` (2, K) [m] from joint positions ``q`` (K, 2) [m, rad]."""
+    return np.array([q[:, 0] * np.cos(q[:, 1]), q[:, 0] * np.sin(q[:, 1])])
+
+
+def plot_xy(
+    series: dict[str, dict[str, Any]], best: str, reference: str, path: Path, n_revolutions: float = 2.0
+) -> Path:
     """xy tracking picture of ``best`` against ``reference`` on the nominal scenario.
 
     Parameters
@@ -101,34 +109,45 @@ def plot_xy(series: dict[str, dict[str, Any]], best: str, reference: str, path: 
         Labels to draw (``best`` may equal ``reference``).
     path : Path
         Output PNG.
+    n_revolutions : float
+        Revolutions in the episode (the xy panel shows the last one).
     """
     plt = _pyplot()
     fig, (ax, ax_e) = plt.subplots(1, 2, figsize=(11, 4.6), gridspec_kw={"width_ratios": [1, 1.3]})
-    drawn = []
-    for label, style in ((reference, {"color": "tab:blue", "lw": 1.2}), (best, {"color": "tab:orange", "lw": 1.2,
-                                                                                "ls": "--"})):  # fmt: skip
-        if label in drawn or label not in series:
-            continue
-        drawn.append(label)
+    labels = [lab for lab in dict.fromkeys((reference, best)) if lab in series]
+    styles = [{"color": "tab:blue", "lw": 1.2}, {"color": "tab:orange", "lw": 1.2, "ls": "--"}]
+    curves = []
+    for label in labels:
         s = series[label]
-        t = np.asarray(s["t"])
-        q = np.asarray(s["q"])
-        q_d = np.asarray(s["q_d"])
-        if not drawn[:-1]:  # desired path once
-            ax.plot(q_d[:, 0] * np.cos(q_d[:, 1]), q_d[:, 0] * np.sin(q_d[:, 1]), color="k", lw=3, alpha=0.25,
-                    label="desired")  # fmt: skip
-        ax.plot(q[:, 0] * np.cos(q[:, 1]), q[:, 0] * np.sin(q[:, 1]), label=label, **style)
-        n = min(len(t), len(q))
-        err = np.hypot(q_d[:n, 0] - q[:n, 0], q_d[:n, 0] * (q_d[:n, 1] - q[:n, 1]))
-        ax_e.semilogy(t[:n], np.maximum(err, 1e-9), label=label, **style)
+        t, q, q_d = np.asarray(s["t"]), np.asarray(s["q"]), np.asarray(s["q_d"])
+        n = min(len(t), len(q), len(q_d))
+        t, q, q_d = t[:n], q[:n], q_d[:n]
+        curves.append((label, t, q, q_d))
+    # Magnify the error of the last revolution so that its largest value draws as ~5 cm.
+    last = []
+    for _, t, q, q_d in curves:
+        m = t >= t[-1] - (t[-1] - t[0]) / n_revolutions - 1e-9
+        last.append(np.max(np.hypot(*(_xy(q[m]) - _xy(q_d[m])))) if np.any(m) else 0.0)
+    worst = max([v for v in last if np.isfinite(v) and v > 0], default=1e-4)
+    mag = 10.0 ** math.floor(math.log10(0.05 / worst))
+    for i, ((label, t, q, q_d), style) in enumerate(zip(curves, styles, strict=False)):
+        m = t >= t[-1] - (t[-1] - t[0]) / n_revolutions - 1e-9
+        p_d, p = _xy(q_d[m]), _xy(q[m])
+        if i == 0:
+            ax.plot(*p_d, color="k", lw=3, alpha=0.25, label="desired")
+        ax.plot(*(p_d + mag * (p - p_d)), label=label, **style)
+        err = np.hypot(q_d[:, 0] - q[:, 0], q_d[:, 0] * (q_d[:, 1] - q[:, 1]))
+        ax_e.semilogy(t, np.maximum(err, 1e-7), label=label, **style)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title("nominal scenario: end-effector path")
+    ax.set_title(f"nominal, last revolution: path with the error x {mag:g}")
     ax.legend(fontsize=8)
     ax_e.set_xlabel("t [s]")
     ax_e.set_ylabel("|error| = hypot(r_d - r, r_d (phi_d - phi)) [m]")
-    ax_e.set_title("tracking error (metric: last revolution)")
+    t_end = max(float(c[1][-1]) for c in curves) if curves else 0.0
+    ax_e.axvspan(t_end - t_end / n_revolutions, t_end, color="k", alpha=0.06, label="metric window")
+    ax_e.set_title("tracking error over the episode")
     ax_e.grid(alpha=0.3, which="both")
     ax_e.legend(fontsize=8)
     fig.tight_layout()

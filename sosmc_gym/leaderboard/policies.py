@@ -230,13 +230,16 @@ def shipped_agent_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
     return specs, skipped
 
 
-def default_policies(include_agents: bool = True) -> tuple[list[PolicySpec], list[dict[str, str]]]:
+def default_policies(
+    include_agents: bool = True, include_ilc: bool = True
+) -> tuple[list[PolicySpec], list[dict[str, str]]]:
     """The ranked set: reference controllers, ILC, shipped agents; plus the skip records."""
     specs = reference_specs()
     skipped: list[dict[str, str]] = []
-    extra, why = ilc_specs()
-    specs += extra
-    skipped += why
+    if include_ilc:
+        extra, why = ilc_specs()
+        specs += extra
+        skipped += why
     if include_agents:
         extra, why = shipped_agent_specs()
         specs += extra
