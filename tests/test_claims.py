@@ -279,12 +279,26 @@ def test_convergence_holds():
 def test_convergence_partly_when_not_flattening():
     res = claim_convergence(_per_rev(5.0, 3.0))
     assert res.verdict == PARTLY
-    assert [c.passed for c in res.checks] == [True, False]
+    assert [c.passed for c in res.checks] == [True, False, True]
 
 
 def test_convergence_does_not_hold_when_already_flat_and_then_not():
-    res = claim_convergence(_per_rev(1.1, 3.0))
+    rows = _per_rev(1.1, 3.0)
+    for r in rows:
+        r["rms_phi"] *= r["revolution"]  # and the alpha = 1 level drifts
+    res = claim_convergence(rows)
+    assert [c.passed for c in res.checks] == [False, False, False]
     assert res.verdict == NOT_HOLD
+
+
+def test_convergence_partly_when_the_reference_level_drifts():
+    rows = _per_rev(5.0, 1.1)
+    for r in rows:
+        r["rms_r"] *= 1.0 + 0.2 * (r["revolution"] - 1)  # every alpha drifts up together: still flat
+    res = claim_convergence(rows)
+    assert [c.passed for c in res.checks] == [True, True, False]
+    assert "r 2.33" in res.checks[2].value  # (1 + 0.2 * 9) / (1 + 0.2 * 1)
+    assert res.verdict == PARTLY
 
 
 def test_convergence_not_evaluable_without_runs():

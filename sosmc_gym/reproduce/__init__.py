@@ -164,6 +164,8 @@ def reproduce(
     workers = default_workers() if workers is None else int(workers)
     if workers < 1:
         raise SosmcError(f"workers must be >= 1, got {workers}")
+    if make_figures:
+        _require_matplotlib()
     out = prepare_out_dir(out_dir, force=force)
     load_before = os.getloadavg()[0]
     t0 = time.perf_counter()
@@ -278,6 +280,19 @@ def load_results(
     edges = read_csv(d / "stability_edges.csv")
     pr = d / "horizon_per_revolution.csv"
     return tables, edges, read_csv(pr) if pr.is_file() else []
+
+
+def _require_matplotlib() -> None:
+    """Fail before any simulation if the figures cannot be drawn."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError as exc:
+        from gymnasium.error import DependencyNotInstalled
+
+        raise DependencyNotInstalled(
+            "the figures need matplotlib: pip install 'sosmc-gym[plots]', or pass --no-figures "
+            "(make_figures=False) for the CSV files and the report only"
+        ) from exc
 
 
 def _version() -> str:

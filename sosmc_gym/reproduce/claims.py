@@ -523,7 +523,10 @@ def claim_convergence(per_rev: Sequence[Row], flat_tol: float = 0.25) -> ClaimRe
     For each gamma > 0 the spread of a curve is ``max_alpha |ln(rms(alpha) / rms(alpha=1))|``
     over the alphas stable through the horizon. Checks: (1) after revolution 2 the spread
     exceeds ``ln(1 + flat_tol)`` in r or phi (not converged); (2) after the last revolution it
-    is at most ``ln(1 + flat_tol)`` in both (flat at the alpha = 1 level).
+    is at most ``ln(1 + flat_tol)`` in both (flat at the alpha = 1 level); (3) that level is
+    the one of the paper's figure: ``rms(alpha = 1)`` after the last revolution is within a
+    factor ``1 + flat_tol`` of its 2-revolution value in both DOF (it may drift, e.g. through
+    the unmodeled motor dynamics).
     """
     checks: list[Check] = []
     if not per_rev:
@@ -567,6 +570,15 @@ def claim_convergence(per_rev: Sequence[Row], flat_tol: float = 0.25) -> ClaimRe
                 f"gamma = {_g(g)}: after {n} revolutions every alpha is within {flat_tol:.0%} of the alpha = 1 level",
                 bool(fn),
                 f"worst factor r {math.exp(sn[0]):.2f}, phi {math.exp(sn[1]):.2f} over {len(atn)} alphas",
+            )
+        )
+        drift = [atn[1.0][j] / at2[1.0][j] for j in range(2)]
+        checks.append(
+            Check(
+                f"gamma = {_g(g)}: that level is the one of Fig. 2, i.e. rms(alpha = 1) after {n} revolutions is "
+                f"within {flat_tol:.0%} of its 2-revolution value",
+                all(abs(math.log(d)) <= lim for d in drift),
+                f"rms(alpha = 1) revolution {n} / revolution 2: r {drift[0]:.2f}, phi {drift[1]:.2f}",
             )
         )
         table.append(

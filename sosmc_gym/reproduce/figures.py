@@ -32,11 +32,24 @@ def _pyplot() -> Any:
     return plt
 
 
-def _to_png(fig: Any, dpi: int = 90) -> bytes:
+def _to_png(fig: Any, dpi: int = 90, colors: int = 128) -> bytes:
+    """Render ``fig`` as PNG; with Pillow (a matplotlib dependency) reduced to a ``colors`` palette.
+
+    The palette keeps the line art intact and makes the files about 3 times smaller.
+    """
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", facecolor="white")
     _pyplot().close(fig)
-    return buf.getvalue()
+    try:
+        from PIL import Image
+    except ImportError:  # pragma: no cover - Pillow comes with matplotlib
+        return buf.getvalue()
+    buf.seek(0)
+    with Image.open(buf) as im:
+        small = im.convert("RGB").quantize(colors=colors, method=Image.Quantize.MEDIANCUT)
+    out = io.BytesIO()
+    small.save(out, format="PNG", optimize=True)
+    return out.getvalue()
 
 
 def _curves(rows: Sequence[Row]) -> dict[tuple[str, float], list[Row]]:
