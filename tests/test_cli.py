@@ -100,7 +100,7 @@ def test_unknown_trajectory_lists_the_trajectories():
 
 @pytest.mark.parametrize(
     ("command", "out_file", "valid"),
-    [("plot", "fig.txt", "['.png', '.pdf', '.svg']"), ("video", "robot.avi", "['.mp4', '.webm', '.gif']")],
+    [("plot", "fig.txt", "['.png', '.pdf', '.svg']"), ("video", "robot.avi", "['.mp4', '.webm', '.gif', '.png']")],
 )
 def test_unsupported_output_file_lists_the_formats(tmp_path, command, out_file, valid):
     out = cli(command, "--out", str(tmp_path / out_file))
@@ -125,6 +125,27 @@ def test_plot_end_to_end(tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "rms_r = " in out.stdout
     assert f"wrote {os.path.join('figs', 'ep.png')}" in out.stdout
+
+
+def test_video_snapshot_png(tmp_path):
+    out = cli("video", "--revolutions", "0.5", "--at", "0.5", "--out", "robot.png", cwd=str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    import numpy as np
+    from PIL import Image
+
+    from sosmc_gym import RTRobotEnv
+    from sosmc_gym.rendering import COLORS, RTRobotRenderer
+
+    with Image.open(tmp_path / "robot.png") as im:
+        frame = np.asarray(im.convert("RGB"))
+    assert frame.shape == (480, 640, 3)
+    ren = RTRobotRenderer(RTRobotEnv(n_revolutions=0.5))  # same geometry as the command's
+    r, c = ren.pixel(0.5, 0.25)  # at t = 0.5 s the effector is at the top of the circle
+    patch = frame[r - 3 : r + 4, c - 3 : c + 4]
+    assert np.any(np.all(patch == np.array(COLORS["effector"]), axis=-1))
+    bad = cli("video", "--revolutions", "0.5", "--at", "9", "--out", "robot.png", cwd=str(tmp_path))
+    assert bad.returncode == 2
+    assert "--at must lie within the episode, 0 .. 1 s" in bad.stderr
 
 
 def test_video_end_to_end_gif(tmp_path):

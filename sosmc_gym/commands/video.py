@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 from collections import Counter
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -17,10 +18,32 @@ examples:
   sosmc-gym video                                  # adaptive SOSMC on the circle -> rtrobot.mp4
   sosmc-gym video --window                         # the same, live in a window
   sosmc-gym video --policy kelly --out kelly.gif --speed 0.5
+  sosmc-gym video --out robot.png --at 1.3         # one frame, at t = 1.3 s, as a PNG picture
 """
 
 #: Seconds the last frame is held at the end of a file, so its readouts can be read.
 HOLD_LAST = 0.5
+
+
+class _PNGWriter:
+    """Keeps the frame of the scheduled sample and writes it as a PNG picture."""
+
+    def __init__(self, path: Any) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.frame: np.ndarray | None = None
+        self.n_frames = 0
+
+    def append(self, frame: np.ndarray) -> None:
+        self.frame = frame
+        self.n_frames = 1
+
+    def close(self) -> Any:
+        if self.frame is not None:
+            from PIL import Image
+
+            Image.fromarray(self.frame).save(self.path)
+        return self.path
 
 
 class _WindowClosed(Exception):
@@ -84,7 +107,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("video")
     g.add_argument("--out", "-o", default="rtrobot.mp4", metavar="FILE",
                    help="video file: .mp4 or .webm (ffmpeg, from imageio-ffmpeg), or .gif; "
-                        "without an ffmpeg encoder a .gif is written instead")
+                        "without an ffmpeg encoder a .gif is written instead; .png writes one frame (see --at)")
+    g.add_argument("--at", type=float, default=None, metavar="T",
+                   help="time of the frame a .png output shows [s] (default: the end of the episode)")
     g.add_argument("--window", "-w", action="store_true",
                    help="show the robot live in a window instead of writing a file")
     g.add_argument("--fps", type=float, default=50.0, help="frames per second of the video or window [1/s]")
@@ -109,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     from ..env import RTRobotEnv
     from ..evaluation import evaluate
     from ..plotting import _label
-    from ..rendering import RTRobotRenderer, VideoWriter, ffmpeg_available
+    from ..rendering import VIDEO_FORMATS, RTRobotRenderer, VideoWriter, ffmpeg_available
 
     controller, env_kwargs = episode_from_args(args)
     width, height = _parse_size(args.size)
@@ -119,6 +144,9 @@ def run(args: argparse.Namespace) -> int:
         raise SosmcError(f"--speed must be > 0, got {args.speed!r}")
     if not (math.isfinite(args.error_gain) and args.error_gain >= 0):
         raise SosmcError(f"--error-gain must be >= 0, got {args.error_gain!r}")
+    suffix = Path(args.out).suffix.lower()
+    if not args.window and suffix not in (*VIDEO_FORMATS, ".png"):
+        raise SosmcError(f"Unsupported output file {args.out!r}: the suffix must be one of {[*VIDEO_FORMATS, '.png']}")
     env = RTRobotEnv(**env_kwargs)
     label = _label(controller)
     renderer = RTRobotRenderer(env, width=width, height=height, error_gain=args.error_gain, label=label,
@@ -130,8 +158,18 @@ def run(args: argparse.Namespace) -> int:
             renderer.show()
             if renderer.window_closed():
                 raise _WindowClosed
+    elif suffix == ".png":
+        t_end = env.n_steps * env.Ts
+        k_at = env.n_steps if args.at is None else round(args.at / env.Ts)
+        if not 0 <= k_at <= env.n_steps:
+            raise SosmcError(f"--at must lie within the episode, 0 .. {t_end:g} s, got {args.at!r}")
+        counts = Counter({k_at: 1})
+        writer = _PNGWriter(args.out)
+
+        def sink() -> None:
+            writer.append(renderer.frame())
     else:
-        if not ffmpeg_available() and not str(args.out).lower().endswith(".gif"):
+        if suffix != ".gif" and not ffmpeg_available():
             print("no ffmpeg encoder found (pip install imageio-ffmpeg): writing an animated GIF instead")
         writer = VideoWriter(args.out, fps=args.fps)
 
@@ -150,10 +188,15 @@ def run(args: argparse.Namespace) -> int:
                 print("window closed")
                 return 0
             grabber.grab()  # the final sample (or the sample where it diverged)
-            if writer is not None:
+            if isinstance(writer, _PNGWriter):
+                if writer.frame is None:  # diverged before --at
+                    print(f"the episode ended at t = {env.t:.2f} s, before --at: the picture shows its last sample")
+                    sink()
+            elif writer is not None:
                 for _ in range(round(HOLD_LAST * args.fps)):
                     sink()
                 progress.update(task, description="encoding")
+            if writer is not None:
                 n_frames = writer.n_frames
                 path = writer.close()
                 writer = None
@@ -165,7 +208,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"{label}: diverged at t = {result.divergence_time:.2f} s ({result.reason})")
     elif result.rms_r is not None and result.rms_phi is not None:
         print(f"{label}: rms_r = {result.rms_r:.3e} m, rms_phi = {result.rms_phi:.3e} m")
-    if not args.window:
+    if suffix == ".png" and not args.window:
+        print(f"wrote {path} (one frame)")
+    elif not args.window:
         print(f"wrote {path} ({n_frames} frames, {n_frames / args.fps:.1f} s at {args.fps:g} fps, "
               f"speed {args.speed:g}x)")
     return 0
