@@ -7,6 +7,7 @@ with ``sosmc-gym video``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 from typing import Any
 
 from ..controllers import CONTROLLERS, ReferenceController, make_controller
@@ -90,8 +91,9 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_path(args.out, PLOT_FORMATS)  # fail before simulating
     if args.error_gain is not None and not args.error_gain > 0:
         raise SosmcError(f"--error-gain must be > 0, got {args.error_gain!r}")
-    console = Console(stderr=True)
-    with console.status(f"simulating {args.policy} and drawing the figure ..."):
+    console = Console(stderr=True)  # stdout keeps only the results
+    busy = console.status(f"simulating {args.policy} and drawing the figure ...")
+    with busy if console.is_terminal else contextlib.nullcontext():
         ro = rollout_with_internals(controller, seed=args.seed, **env_kwargs)
         path = save_episode_plot(ro, out, dpi=args.dpi, error_gain=args.error_gain)
     res = ro.result

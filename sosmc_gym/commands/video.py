@@ -129,6 +129,7 @@ def _parse_size(s: str) -> tuple[int, int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from ..env import RTRobotEnv
@@ -178,8 +179,9 @@ def run(args: argparse.Namespace) -> int:
 
     columns = (TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeRemainingColumn())
+    console = Console(stderr=True)  # stdout keeps only the results
     try:
-        with Progress(*columns, transient=True) as progress:
+        with Progress(*columns, console=console, transient=True, disable=not console.is_terminal) as progress:
             task = progress.add_task("simulating and drawing" if writer else "playing", total=env.n_steps)
             grabber = _FrameGrabber(controller, env, counts, sink, lambda: progress.advance(task))
             try:
