@@ -158,7 +158,7 @@ class Backend(Executor):
         del timeout, chunksize  # Unused: every task is submitted at once.
         if not iterables:
             raise SosmcError("map needs at least one iterable of arguments")
-        args = list(zip(*iterables))
+        args = list(zip(*iterables, strict=False))  # Executor.map: the shortest iterable ends it
         out: list[Any] = [None] * len(args)
         for i, result in self.map_unordered(fn, args, progress=progress, star=True):
             out[i] = result
@@ -210,7 +210,7 @@ class LocalBackend(Backend):
             fut: Future[R] = Future()
             try:
                 fut.set_result(fn(*args, **kwargs))
-            except BaseException as exc:  # noqa: BLE001 - delivered through the future, like a pool
+            except BaseException as exc:  # delivered through the future, like a pool
                 fut.set_exception(exc)
             return fut
         return self._get_pool().submit(fn, *args, **kwargs)

@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "speed": ("sosmc_gym.commands.speed", "measure env steps per second against Gymnasium's Pendulum-v1"),
     "plot": ("sosmc_gym.commands.plot", "diagnostic plots of one episode: path, errors, u and f, s, theta_hat (PNG)"),
     "video": ("sosmc_gym.commands.video", "watch a controller drive the robot: mp4/GIF video or a live window"),
+    "sweep": ("sosmc_gym.commands.sweep", "multi-seed x algorithm x configuration RL training on Ray Tune, with CIs"),
 }
 
 

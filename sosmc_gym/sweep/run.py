@@ -93,7 +93,7 @@ def _run_local(spec: SweepSpec, out_dir: Path, reference: Any, workers: int | No
                 except BrokenProcessPool as exc:  # a worker died: every unfinished trial is retried
                     broken = True
                     errors[name] = f"worker process lost: {exc}"
-                except Exception as exc:  # noqa: BLE001 - recorded, then retried
+                except Exception as exc:  # recorded, then retried
                     errors[name] = f"{type(exc).__name__}: {exc}"
         finally:
             backend.shutdown(wait=not broken, cancel_futures=True)

@@ -185,7 +185,7 @@ class SweepSpec:
         out = []
         for combo in combos:
             d = dict(self.fixed)
-            d.update(zip(keys, combo))
+            d.update(zip(keys, combo, strict=True))
             out.append(tuple(sorted(d.items())))
         return out
 

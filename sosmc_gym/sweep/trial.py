@@ -130,7 +130,7 @@ def suite_reference(names: Sequence[str], backend: Any = None) -> SuiteReference
     if backend is None:
         episodes = [run_episode(*t) for t in tasks]
     else:
-        episodes = backend.map(run_episode, *zip(*tasks))
+        episodes = backend.map(run_episode, *zip(*tasks, strict=True))
     return SuiteReference(
         tuple(names),
         {fixed.name: group for fixed, group in _fixed_scenarios(names)},

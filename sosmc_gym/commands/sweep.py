@@ -1,0 +1,137 @@
+"""``sosmc-gym sweep``: multi-seed x algorithm x configuration RL training on Ray Tune (or locally).
+
+Example (a residual-PPO sweep over two learning rates, three seeds, on a local Ray runtime)::
+
+    sosmc-gym sweep --algo ppo --residual sosmc --seeds 0 1 2 --timesteps 200000 \\
+        --grid learning_rate=1e-4,3e-4 --out runs/sweeps/lr
+
+Every trial is evaluated on the leaderboard suite; ``<out>/summary.md`` holds, per
+configuration, the mean with its 95 % bootstrap confidence interval over the seeds and the
+IQM, ``<out>/plots/`` one plot per metric. See ``docs/readme/ray.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ..errors import SosmcError
+
+if TYPE_CHECKING:
+    from ..sweep.spec import SweepSpec
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from ..sweep.run import SCHEDULERS
+    from ..sweep.spec import ALGOS, RESIDUALS
+
+    p.add_argument("--algo", nargs="+", choices=ALGOS, default=["ppo"], help="algorithms to train")
+    p.add_argument("--residual", nargs="+", choices=RESIDUALS, default=["sosmc"],
+                   help="base controllers in the loop ('none': a direct agent)")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], metavar="SEED",
+                   help="seeds of every configuration")
+    p.add_argument("--timesteps", type=int, default=100_000, help="training environment steps per trial")
+    p.add_argument("--chunks", type=int, default=4,
+                   help="evaluations + checkpoints per trial (training is split into this many chunks)")
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2",
+                   help="hyperparameter axis (repeatable; JSON values), e.g. --grid learning_rate=1e-4,3e-4")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="hyperparameter of every trial (repeatable; JSON value), e.g. --set n_epochs=5")
+    p.add_argument("--n-envs", type=int, default=None, help="training envs per trial (default: the table's)")
+    p.add_argument("--randomize", action="store_true", help="domain randomization during training")
+    p.add_argument("--scenarios", default=None,
+                   help="comma-separated leaderboard scenarios to evaluate on (default: the whole suite)")
+    p.add_argument("--out", type=Path, default=Path("runs/sweeps/sweep"), help="sweep folder")
+    p.add_argument("--backend", choices=("ray", "local"), default="ray",
+                   help="Ray Tune, or a process pool on this machine (no Ray needed)")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster to join ('auto', 'host:6379', 'ray://host:10001'); default: a local runtime")
+    p.add_argument("--num-cpus", type=int, default=None,
+                   help="CPUs of the local Ray runtime, or local worker processes (default: all cores)")
+    p.add_argument("--cpus-per-trial", type=float, default=1.0, help="CPUs a Ray trial reserves")
+    p.add_argument("--max-concurrent", type=int, default=None, help="Ray: trials running at once (default: all fit)")
+    p.add_argument("--max-failures", type=int, default=2, help="retries of a failed trial, from its last checkpoint")
+    p.add_argument("--scheduler", choices=SCHEDULERS, default="fifo",
+                   help="Ray: 'asha' stops poor configurations early (for hyperparameter search, not seed statistics)")
+    p.add_argument("--storage", default=None,
+                   help="Ray: where Tune persists checkpoints and results (default <out>/tune; shared on a cluster)")
+    p.add_argument("--resume", action="store_true", help="continue the interrupted sweep in --out")
+    p.add_argument("--no-plots", action="store_true", help="do not write the plots")
+    p.add_argument("--verbose", type=int, default=1, choices=(0, 1, 2), help="Ray Tune's verbosity")
+
+
+def build_spec(args: argparse.Namespace) -> SweepSpec:
+    """The :class:`~sosmc_gym.sweep.spec.SweepSpec` of the command-line options."""
+    from ..sweep.spec import SweepSpec, parse_assignment, parse_grid_axis
+
+    scenarios = None
+    if args.scenarios:
+        scenarios = tuple(s.strip() for s in args.scenarios.split(",") if s.strip())
+    return SweepSpec(
+        algos=tuple(dict.fromkeys(args.algo)),
+        residuals=tuple(dict.fromkeys(args.residual)),
+        seeds=tuple(args.seeds),
+        timesteps=args.timesteps,
+        chunks=args.chunks,
+        grid=tuple(parse_grid_axis(g) for g in args.grid),
+        fixed=tuple(parse_assignment(s) for s in args.set),
+        n_envs=args.n_envs,
+        randomize=args.randomize,
+        scenarios=scenarios,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from ..sweep.results import METRICS
+    from ..sweep.run import run_sweep
+
+    spec = build_spec(args)
+    console = Console()
+    console.print(f"sweep: {len(spec.trials())} trials ({len(spec.groups())} configurations x "
+                  f"{len(spec.seeds)} seeds), {spec.timesteps} steps each, backend {args.backend}, out {args.out}")
+    if args.backend == "local" and (args.address or args.scheduler != "fifo" or args.storage):
+        raise SosmcError("--address, --scheduler and --storage need --backend ray")
+
+    def progress(done: int, total: int) -> None:
+        console.print(f"  trial {done}/{total} finished")
+
+    report = run_sweep(
+        spec, args.out, backend=args.backend, address=args.address, num_cpus=args.num_cpus,
+        cpus_per_trial=args.cpus_per_trial, max_failures=args.max_failures, resume=args.resume,
+        scheduler=args.scheduler, max_concurrent=args.max_concurrent, storage_path=args.storage,
+        verbose=args.verbose, plots=not args.no_plots, progress=progress,
+    )  # fmt: skip
+    labels = {k: lab for k, lab, _ in METRICS}
+    table = Table(title=f"sweep results: mean [95 % bootstrap CI] (IQM) over seeds; wall time "
+                        f"{report['wall_time_s']:.1f} s")
+    table.add_column("configuration")
+    table.add_column("seeds ok", justify="right")
+    shown = ("score", "rms_nominal", "n_diverged")
+    for m in shown:
+        table.add_column(labels[m], justify="right")
+    for g, per in report["summary"].items():
+        n_ok = sum(1 for r in report["trials"] if r["group"] == g and r["status"] == "ok")
+        n_all = sum(1 for r in report["trials"] if r["group"] == g)
+        cells = []
+        for m in shown:
+            s = per[m]
+            if s["mean"] is None:
+                cells.append("-")
+                continue
+            scale, unit = (1e6, " um") if m.startswith("rms") else (1.0, "")
+            txt = f"{s['mean'] * scale:.4g}{unit}"
+            if s["ci_low"] is not None:
+                txt += f" [{s['ci_low'] * scale:.4g}, {s['ci_high'] * scale:.4g}]"
+            txt += f" ({s['iqm'] * scale:.4g})"
+            cells.append(txt)
+        table.add_row(g, f"{n_ok}/{n_all}", *cells)
+    console.print(table)
+    bad = [r for r in report["trials"] if r["status"] != "ok"]
+    for r in bad:
+        console.print(f"[red]{r['trial']}: {r['status']}[/red] {r['error']}")
+    console.print(f"results in {Path(args.out).resolve()} (summary.md, summary.csv, trials.csv, results.json, plots/)")
+    return 1 if bad else 0
