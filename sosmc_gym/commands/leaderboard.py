@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from rich.console import Console
@@ -57,6 +58,9 @@ def run(args: argparse.Namespace) -> int:
     specs, skipped = default_policies(include_agents=not args.no_agents, include_ilc=not args.no_ilc)
     for text in args.policy:
         spec = parse_user_policy(text)
+        if spec.label in [s.label for s in specs] and spec.kind in ("agent", "sb3"):
+            # e.g. two runs' best.zip: tell them apart by their folder
+            spec = replace(spec, label=f"{spec.label} ({Path(spec.target).parent.name})")
         if spec.label in [s.label for s in specs]:
             raise SosmcError(f"policy {spec.label!r} is already in the leaderboard")
         specs.append(spec)

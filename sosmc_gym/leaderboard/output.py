@@ -272,9 +272,17 @@ def rich_table(report: dict[str, Any], compact: bool = False) -> Any:
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     esc = [[c.replace("|", "\\|") for c in row] for row in rows]
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    head = [c.replace("|", "\\|") for c in header]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in esc]
     return "\n".join(lines)
+
+
+def _alpha_cell(entry: dict[str, Any]) -> str:
+    """The initial-estimate scale of a suite entry (of its draws for a randomized set)."""
+    if "alpha" in entry:
+        return f"{entry['alpha']:g}"
+    return ", ".join(sorted({f"{d['alpha']:g}" for d in entry.get("draws", [])}))
 
 
 def render_markdown(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
@@ -306,7 +314,7 @@ def render_markdown(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
         "## Scenarios",
         "",
         _md_table(["scenario", "description", "alpha", "seeds"],
-                  [[e["name"], e["description"], str(e.get("alpha", e.get("draws", [{}])[0].get("alpha", ""))),
+                  [[e["name"], e["description"], _alpha_cell(e),
                     ", ".join(str(s) for s in prov["seeds"].get(e["name"], []))] for e in report["suite"]]),
     ]  # fmt: skip
     if report["skipped"]:

@@ -10,8 +10,9 @@ The ranked set (:func:`default_policies`):
   modified SOSMC (gamma = 100), Kelly (gamma = 100) and the computed-torque PD baseline,
   built by :func:`sosmc_gym.controllers.make_controller` with the scenario's ``alpha``;
 - the ILC policy of :mod:`sosmc_gym.ilc` (SOSMC gamma = 100 plus a learned feedforward),
-  when that module is present: it practises :data:`ILC_TRIALS` trials on each scenario's own
-  task (another noise seed), then is frozen and evaluated like the others;
+  when that module is present: it practises on each scenario's own task (another noise
+  seed, :meth:`~sosmc_gym.ilc.ILCPolicy.learn`'s default number of trials), then is frozen
+  and evaluated like the others;
 - every shipped RL agent (``baselines/pretrained/*.zip``, listed by
   :func:`sosmc_gym.agents.list_shipped_agents`), when :mod:`sosmc_gym.agents` and
   Stable-Baselines3 are installed. Agents that cannot be loaded are skipped, with the reason.
@@ -142,25 +143,25 @@ def _module_available(name: str) -> bool:
         return False
 
 
-#: Learning trials of the ILC policy on each scenario before it is frozen and evaluated.
-ILC_TRIALS = 30
-
 #: Offset of the ILC learning trials' env seed from the scenario's evaluation seed, so that
 #: with measurement noise the frozen feedforward never saw the evaluated noise realization.
 ILC_SEED_OFFSET = 1000
 
 
-def _build_ilc(scenario: Scenario, n_trials: int = ILC_TRIALS) -> Any:
-    """The ILC policy after ``n_trials`` learning trials on ``scenario``'s own task, frozen.
+def _build_ilc(scenario: Scenario, n_trials: int | None = None) -> Any:
+    """The ILC policy after learning on ``scenario``'s own task, then frozen.
 
     ILC learns a feedforward for one repeated task (path, plant, horizon), so it practises on
-    each scenario (seed ``scenario.seed + ILC_SEED_OFFSET``) before its evaluation episode
+    each scenario (env seed ``scenario.seed + ILC_SEED_OFFSET``) before its evaluation episode
     (seed ``scenario.seed``); the SOSMC in its loop starts from the scenario's ``alpha``.
+    ``n_trials`` None uses :meth:`sosmc_gym.ilc.ILCPolicy.learn`'s default; 0 skips learning.
     """
     from ..ilc import ILCPolicy
 
     policy = ILCPolicy(alpha=scenario.alpha)
-    if n_trials > 0:
+    if n_trials is None:
+        policy.learn(env=scenario.make_env(), seed=scenario.seed + ILC_SEED_OFFSET)
+    elif n_trials > 0:
         policy.learn(env=scenario.make_env(), n_trials=n_trials, seed=scenario.seed + ILC_SEED_OFFSET)
     return policy
 
@@ -176,7 +177,7 @@ def ilc_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
             raise SosmcError("ILCPolicy has no learn() method")
     except Exception as exc:  # any failure means: skip it and say why
         return [], [{"label": "ILC", "reason": f"could not build the ILC policy: {type(exc).__name__}: {exc}"}]
-    return [PolicySpec(f"ILC ({ILC_TRIALS} trials)", "ilc", "sosmc_gym.ilc")], []
+    return [PolicySpec("ILC", "ilc", "sosmc_gym.ilc")], []
 
 
 def _single_thread_torch() -> None:
