@@ -28,6 +28,8 @@ from sosmc_gym.reproduce.experiments import (
     per_revolution_rms,
     plan,
     simulate,
+    simulate_batch,
+    simulate_many,
 )
 from sosmc_gym.reproduce.files import atomic_write, prepare_out_dir
 
@@ -98,6 +100,31 @@ def test_simulate_stable_diverged_and_revolution_two_is_the_metric():
     assert r2 == pytest.approx(ok["rms_r"], rel=1e-12)
     assert p2 == pytest.approx(ok["rms_phi"], rel=1e-12)
     assert long["rms_r"] == pytest.approx(long["per_revolution"][2][1], rel=1e-12)  # metric = last revolution
+
+
+def test_batched_runs_equal_scalar_runs():
+    specs = [
+        RunSpec("sosmc", 0.0, 0.3),  # diverges
+        RunSpec("sosmc", 100.0, 1.0),
+        RunSpec("sosmc_modified", 0.0, 0.45),
+        RunSpec("sosmc", 10.0, 1.0, tau_e=30e-3),
+        RunSpec("sosmc", 1.0, 1.0, tau_m=0.021e-3),
+        RunSpec("sosmc", 100.0, 0.5, n_revolutions=3),
+    ]
+    batched = simulate_many(specs, batched=True)
+    for spec, b in zip(specs, batched, strict=True):
+        a = simulate(spec)
+        assert a.keys() == b.keys()
+        for key in a:
+            if key == "per_revolution":
+                assert [j for j, _, _ in a[key]] == [j for j, _, _ in b[key]]
+                np.testing.assert_allclose([v[1:] for v in a[key]], [v[1:] for v in b[key]], rtol=1e-12)
+            elif isinstance(a[key], float):
+                assert b[key] == pytest.approx(a[key], rel=1e-12), (spec, key)
+            else:
+                assert a[key] == b[key], (spec, key)
+    with pytest.raises(SosmcError, match="one common n_revolutions"):
+        simulate_batch(specs)
 
 
 def test_bracket_from_grid():
@@ -235,10 +262,13 @@ def test_existing_directory_is_refused_then_forced(quick_run, capsys):
     assert (quick_run / "report.md").stat().st_mtime_ns == before  # untouched
 
 
-def test_force_overwrites_serially_without_figures(tmp_path):
+def test_force_overwrites_serially_without_figures_nor_batching(tmp_path, quick_run):
     (tmp_path / "keep.txt").write_text("mine")
     rep = reproduce(tmp_path, grid="quick", revolutions=0, workers=1, force=True, progress=False,
-                    make_figures=False)  # fmt: skip
+                    make_figures=False, batched=False)  # fmt: skip
+    # one scalar env per run gives the claims of the batched, parallel run
+    batched = json.loads((quick_run / "claims.json").read_text())["claims"]
+    assert [c.to_dict() for c in rep.claims[:4]] == batched[:4]
     assert (tmp_path / "keep.txt").read_text() == "mine"
     assert not (tmp_path / "horizon.csv").exists()
     assert not list(tmp_path.glob("*.png"))

@@ -37,6 +37,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: the available CPUs)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-batch",
+        action="store_true",
+        help="one scalar RTRobotEnv per grid run instead of batched RTRobotVectorEnv (slower, same results)",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures (no matplotlib needed)")
 
 
@@ -53,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         make_figures=not args.no_figures,
         command=command,
+        batched=not args.no_batch,
     )
     console = Console()
     table = Table(title="Claims of the paper, evaluated from the data (details in report.md)")

@@ -27,6 +27,7 @@ from .experiments import (
     CSV_FIELDS,
     EDGE_FIELDS,
     GRIDS,
+    HAVE_VECTOR_ENV,
     REVOLUTION_FIELDS,
     U_MAX_OFF,
     Grid,
@@ -129,6 +130,7 @@ def reproduce(
     progress: bool = True,
     make_figures: bool = True,
     command: str | None = None,
+    batched: bool = True,
 ) -> Reproduction:
     """Run every experiment of SPEC section 6, evaluate the claims and write the results.
 
@@ -153,6 +155,10 @@ def reproduce(
         Write the PNG figures (needs matplotlib).
     command : str, optional
         The command line to quote in the report.
+    batched : bool
+        Run the grid in batched environments (:mod:`sosmc_gym.vector_env`, same results to
+        round-off, about 10 times faster); False runs one scalar env per run through
+        :func:`~sosmc_gym.evaluate`. Bisections always use the scalar env.
 
     Returns
     -------
@@ -177,7 +183,7 @@ def reproduce(
     pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
     try:
         bar.set("reproduce: grid runs")
-        results = run_specs(all_specs, pool, on_done=bar.update)
+        results = run_specs(all_specs, pool, on_done=bar.update, batched=batched)
         tables = {fig: [_strip(results[s], fig, "grid") for s in specs] for fig, specs in specs_by_fig.items()}
         tasks = edge_tasks(g, tables)
         bar.add_total(len(tasks))
@@ -228,6 +234,7 @@ def reproduce(
         "grid": g.name,
         "revolutions": int(revolutions),
         "workers": workers,
+        "batched": bool(batched and HAVE_VECTOR_ENV),
         "cpus": default_workers(),
         "n_grid_runs": n_unique,
         "n_bisection_runs": n_bisection,

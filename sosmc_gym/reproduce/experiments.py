@@ -193,9 +193,134 @@ def simulate(spec: RunSpec) -> dict[str, Any]:
     }
 
 
-def simulate_many(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
-    """:func:`simulate` over a chunk of specs (the unit of work sent to a worker process)."""
-    return [simulate(s) for s in specs]
+def simulate_many(specs: Sequence[RunSpec], batched: bool = True) -> list[dict[str, Any]]:
+    """Result rows of a chunk of specs (the unit of work sent to a worker process).
+
+    With ``batched`` and :mod:`sosmc_gym.vector_env` available, the specs of equal horizon run
+    together in one :class:`~sosmc_gym.vector_env.RTRobotVectorEnv` (:func:`simulate_batch`),
+    otherwise one by one through :func:`simulate`. Both give the same rows (to round-off,
+    ``tests/test_reproduce.py`` checks it).
+    """
+    if not batched or not HAVE_VECTOR_ENV:
+        return [simulate(s) for s in specs]
+    out: dict[int, dict[str, Any]] = {}
+    by_horizon: dict[int, list[int]] = {}
+    for i, s in enumerate(specs):
+        by_horizon.setdefault(s.n_revolutions, []).append(i)
+    for idx in by_horizon.values():
+        for i, row in zip(idx, simulate_batch([specs[i] for i in idx]), strict=True):
+            out[i] = row
+    return [out[i] for i in range(len(specs))]
+
+
+try:  # the batched env is optional here: without it every run goes through the scalar env
+    from ..vector_env import RTRobotVectorEnv
+
+    HAVE_VECTOR_ENV = True
+except ImportError:  # pragma: no cover - the vector env ships with the package
+    HAVE_VECTOR_ENV = False
+
+
+def simulate_batch(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
+    """:func:`simulate` for many specs of one horizon at once, in a batched environment.
+
+    The plants (one per row) step together in :class:`~sosmc_gym.vector_env.RTRobotVectorEnv`
+    (``u_max = U_MAX_OFF``); the controllers are the batched SOSMC kernel
+    :func:`~sosmc_gym.controllers.laws.sosmc_step_batch` with one gain row per spec
+    (:meth:`GainParams.as_array`), fed and converted exactly as
+    :meth:`ReferenceController.predict` does (float64 observations, float32 actions
+    ``clip(u / u_max, -1, 1)``). A row is recorded until its first episode ends; the
+    errors of the metric come from the env's ``info`` (``qbar`` and ``q_d``).
+
+    Parameters
+    ----------
+    specs : sequence of RunSpec
+        Runs with one common ``n_revolutions``.
+
+    Returns
+    -------
+    list of dict
+        The rows of :func:`simulate`, in the order of ``specs``.
+    """
+    from ..controllers.laws import N_CTRL_STATE, N_DIAG, sosmc_step_batch
+    from ..params import GainParams
+
+    if not specs:
+        return []
+    n_rev = {s.n_revolutions for s in specs}
+    if len(n_rev) != 1:
+        raise SosmcError(f"simulate_batch needs one common n_revolutions, got {sorted(n_rev)}")
+    n = len(specs)
+    plants = [s.plant() for s in specs]
+    env = RTRobotVectorEnv(num_envs=n, plant=plants, n_revolutions=specs[0].n_revolutions, u_max=U_MAX_OFF)
+    gp = GainParams()
+    gains = np.array([gp.as_array(s.gamma, s.alpha, s.controller == MODIFIED) for s in specs])
+    state = np.zeros((n, N_CTRL_STATE))
+    diag = np.zeros((n, N_DIAG))
+    fresh = np.ones(n, dtype=np.bool_)
+    u = np.zeros((n, 2))
+    u_max = np.asarray(env.u_max)
+    spr, n_steps, n_revs = env.steps_per_revolution, env.n_steps, int(specs[0].n_revolutions)
+    sq = np.zeros((n, n_revs + 1, 2))  # sums of squared errors per revolution (the last slot: the final sample)
+    peak = np.zeros((n, 2))
+    k_last = np.full(n, n_steps)
+    end: dict[int, tuple[float | None, float | None, float | None, str]] = {}
+    active = np.ones(n, dtype=np.bool_)
+    obs, info = env.reset(seed=0)
+
+    def record(k: int, info: dict[str, Any]) -> None:
+        e = np.empty((n, 2))
+        e[:, 0] = info["qbar"][:, 0]
+        e[:, 1] = info["q_d"][:, 0] * info["qbar"][:, 1]  # r_d (phi_d - phi), as the metric
+        sq[active, min(k // spr, n_revs)] += e[active] ** 2
+
+    record(0, info)
+    for k in range(1, n_steps + 1):
+        sosmc_step_batch(np.asarray(obs, dtype=np.float64), state, gains, fresh, env.Ts, u, diag)
+        fresh[:] = False
+        a = np.clip(u / u_max, -1.0, 1.0).astype(np.float32)
+        a[~active] = 0.0  # finished rows: their (auto-reset) episode is not recorded
+        obs, _, terminated, truncated, info = env.step(a)
+        peak[active] = np.maximum(peak[active], np.abs(info["u"][active]))
+        record(k, info)
+        done = (terminated | truncated) & active
+        for i in np.flatnonzero(done):
+            rr, rp, td = info["rms_r"][i], info["rms_phi"][i], info["divergence_time"][i]
+            end[i] = (
+                None if math.isnan(rr) else float(rr),
+                None if math.isnan(rp) else float(rp),
+                None if math.isnan(td) else float(td),
+                str(info["reason"][i]),
+            )
+            k_last[i] = k
+        active &= ~done
+        if not active.any():
+            break
+    rows = []
+    for i, (spec, plant) in enumerate(zip(specs, plants, strict=True)):
+        rms_r, rms_phi, t_div, reason = end[i]
+        per_rev = [
+            (j, float(np.sqrt(sq[i, j - 1, 0] / spr)), float(np.sqrt(sq[i, j - 1, 1] / spr)))
+            for j in range(1, n_revs + 1)
+            if j * spr <= k_last[i]
+        ]
+        rows.append({
+            "controller": spec.controller,
+            "gamma": spec.gamma,
+            "alpha": spec.alpha,
+            "tau_e": plant.tau_e,
+            "tau_m": plant.tau_m,
+            "n_revolutions": spec.n_revolutions,
+            "rms_r": rms_r,
+            "rms_phi": rms_phi,
+            "diverged": t_div is not None,
+            "divergence_time": t_div,
+            "reason": reason,
+            "peak_u_r": float(peak[i, 0]),
+            "peak_u_phi": float(peak[i, 1]),
+            "per_revolution": per_rev,
+        })  # fmt: skip
+    return rows
 
 
 # ---------------------------------------------------------------------------
@@ -479,19 +604,24 @@ def _chunks(items: Sequence[Any], size: int) -> Iterator[Sequence[Any]]:
 def run_specs(
     specs: Sequence[RunSpec],
     executor: Executor | None = None,
-    chunk_size: int = 8,
+    chunk_size: int = 64,
     on_done: Callable[[int], None] | None = None,
+    batched: bool = True,
 ) -> dict[RunSpec, dict[str, Any]]:
-    """Simulate each distinct spec once, serially or on ``executor``.
+    """Simulate each distinct spec once, in chunks, serially or on ``executor``.
 
     Parameters
     ----------
     specs : sequence of RunSpec
         Runs (duplicates are simulated once).
     executor : concurrent.futures.Executor, optional
-        Pool to run chunks of ``chunk_size`` specs on; serial in this process if None.
+        Pool to run the chunks on; serial in this process if None.
+    chunk_size : int
+        Runs per chunk (one batched environment per horizon in a chunk).
     on_done : callable, optional
         Called with the number of runs finished, for a progress bar.
+    batched : bool
+        Batched environments (:func:`simulate_batch`) instead of one scalar env per run.
 
     Returns
     -------
@@ -499,18 +629,20 @@ def run_specs(
         The result row of every distinct spec.
     """
     unique = list(dict.fromkeys(specs))
-    # long episodes first, so the pool does not end on a straggler
+    # long episodes first (so the pool does not end on a straggler), equal horizons together
     unique.sort(key=lambda s: -s.n_revolutions)
     out: dict[RunSpec, dict[str, Any]] = {}
+    chunks = list(_chunks(unique, chunk_size))
     if executor is None:
-        for s in unique:
-            out[s] = simulate(s)
+        for chunk in chunks:
+            for s, row in zip(chunk, simulate_many(chunk, batched), strict=True):
+                out[s] = row
             if on_done:
-                on_done(1)
+                on_done(len(chunk))
         return out
-    futures = {executor.submit(simulate_many, chunk): chunk for chunk in _chunks(unique, chunk_size)}
     from concurrent.futures import as_completed
 
+    futures = {executor.submit(simulate_many, chunk, batched): chunk for chunk in chunks}
     for fut in as_completed(futures):
         chunk = futures[fut]
         for s, row in zip(chunk, fut.result(), strict=True):

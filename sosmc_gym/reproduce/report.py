@@ -78,7 +78,9 @@ def render_report(
         "stated with each check.",
         "",
         f"- Runs: {m['n_grid_runs']} grid runs and {m['n_bisection_runs']} bisection runs "
-        f"(grid `{m['grid']}`), on {m['workers']} worker process(es).",
+        f"(grid `{m['grid']}`), on {m['workers']} worker process(es); grid runs "
+        + ("batched in `RTRobotVectorEnv`" if m.get("batched") else "one `RTRobotEnv` each")
+        + ", bisection runs through `evaluate()` on `RTRobotEnv`.",
         f"- Wall time: **{m['wall_time']:.1f} s** ({m['sim_time']:.1f} s of simulation; load average "
         f"{m['load_before']:.2f} before, {m['load_after']:.2f} after, on {m['cpus']} CPUs).",
         f"- Actuator limit off: u_max = {m['u_max'][0]:.0e} N, {m['u_max'][1]:.0e} N m. The largest command "
