@@ -301,10 +301,17 @@ class RTRobotRenderer:
         pg.draw.rect(self.surf, COLORS["header"], (0, 0, self.width, HEADER))
         pg.draw.line(self.surf, COLORS["grid"], (0, HEADER - 1), (self.width, HEADER - 1), 1)
         env = self.env
-        title = "RT-robot, top view" + (f"  \u00b7  {self.label}" if self.label else "")
-        self._text(title, (10, 6), size=22)
         t_end = env.n_steps * env.Ts
-        self._text(f"t = {st['t']:5.2f} s / {t_end:.2f} s   (k = {st['k']})", (self.width - 230, 8), "muted", 20)
+        clock = self._font(20).render(f"t = {st['t']:5.2f} s / {t_end:.2f} s   (k = {st['k']})", True,
+                                      COLORS["muted"])
+        x_clock = self.width - clock.get_width() - 10
+        self.surf.blit(clock, (x_clock, 8))
+        room = x_clock - 24
+        for title in ("RT-robot, top view" + (f"  \u00b7  {self.label}" if self.label else ""),
+                      f"RT-robot  \u00b7  {self.label}" if self.label else "RT-robot", "RT-robot"):
+            if self._font(22).size(title)[0] <= room:  # the longest title that fits beside the clock
+                break
+        self._text(title, (10, 6), size=22)
         e_r, e_phi = (float(v) for v in st["err"])
         self._text(
             f"error   r_d - r = {format_length(e_r)}     r_d (phi_d - phi) = {format_length(e_phi)}", (10, 28), size=20
