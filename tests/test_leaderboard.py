@@ -397,3 +397,15 @@ def test_agent_spec_loads_with_the_scenario_alpha(monkeypatch):
     spec = PolicySpec("RL fake", "agent", "/models/fake.zip")
     assert spec.build(get_scenario("alpha_0.5")) == "agent"
     assert calls == [("fake.zip", 0.5)]
+
+
+@pytest.mark.slow
+def test_whole_leaderboard_with_shipped_agents_under_two_minutes():
+    """The issue's speed goal: every default policy on the whole suite, 2 workers, < 120 s."""
+    from sosmc_gym.leaderboard import default_policies
+
+    specs, skipped = default_policies()
+    lb = run_leaderboard(specs, jobs=2, skipped=skipped)
+    labels = {p["label"] for p in lb.report["policies"]}
+    assert {label for label, _, _ in REFERENCE_POLICIES} <= labels
+    assert lb.report["provenance"]["wall_time_s"] < 120.0

@@ -22,8 +22,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from ..errors import SosmcError
 from ..scenarios import SCENARIOS, get_scenario
 
-#: Terminal width [characters] from which the table shows one column per scenario.
-FULL_TABLE_WIDTH = 170
+#: Width [characters] of the printed table when the output is not a terminal.
+FULL_TABLE_WIDTH = 200
 
 #: Default output directory.
 DEFAULT_OUT = "leaderboard-results"
@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     paths = write_results(out_dir, lb.report, [p.name for p in plots])
     if not console.is_terminal:  # piped or captured: print the full table without wrapping
         console = Console(width=max(console.width, FULL_TABLE_WIDTH))
-    compact = console.width < FULL_TABLE_WIDTH
+    compact = console.width < 45 + 13 * len(scenarios)  # room for one column per scenario
     console.print(rich_table(lb.report, compact=compact))
     if compact:
         console.print(f"(narrow terminal: every scenario's column is in {out_dir / 'leaderboard.md'})")
