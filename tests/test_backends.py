@@ -1,0 +1,148 @@
+"""Execution backends: local process pool and Ray give the same results, in the same order.
+
+The Ray tests share one local Ray runtime (``num_cpus=2``, no dashboard, temp dir under
+/tmp) started once for the module and shut down at its end; they skip when Ray is not
+installed.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import as_completed
+
+import pytest
+
+from sosmc_gym.backends import BACKENDS, LocalBackend, make_backend
+from sosmc_gym.errors import SosmcError
+from sosmc_gym.leaderboard.policies import REFERENCE_LABEL, PolicySpec, reference_specs
+from sosmc_gym.leaderboard.run import run_episode
+from sosmc_gym.scenarios import SCENARIOS, expand
+
+RAY_TEMP = "/tmp/ray_sosmc_tests"
+
+
+@pytest.fixture(scope="module")
+def ray_runtime():
+    ray = pytest.importorskip("ray")
+    if ray.is_initialized():  # pragma: no cover - another module's runtime
+        ray.shutdown()
+    ray.init(address="local", num_cpus=2, include_dashboard=False, _temp_dir=RAY_TEMP, log_to_driver=False,
+             configure_logging=False)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def local_pool():
+    """One 2-process pool for the module (spawning workers costs about a second)."""
+    with LocalBackend(2) as pool:
+        yield pool
+
+
+def _leaderboard_tasks() -> list[tuple[PolicySpec, object, str]]:
+    """A small leaderboard run: 3 policies x (nominal, payload, noisy sensors, 2 randomized draws)."""
+    specs = [s for s in reference_specs() if s.label in (REFERENCE_LABEL, "Kelly gamma=100", "computed-torque PD")]
+    fixed = [(f, name) for name in ("nominal", "payload", "noisy_sensors") for f in expand(SCENARIOS[name])]
+    fixed += [(f, "randomized") for f in expand(SCENARIOS["randomized"])[:2]]
+    return [(spec, f, group) for spec in specs for f, group in fixed]
+
+
+# ---------------------------------------------------------------------------
+# construction and errors
+def test_unknown_backend_lists_the_available_ones():
+    with pytest.raises(SosmcError, match=r"Unknown backend 'dask'\. Available: \['local', 'ray'\]"):
+        make_backend("dask")
+    assert BACKENDS == ("local", "ray")
+
+
+def test_local_backend_rejects_ray_options():
+    with pytest.raises(SosmcError, match="address='auto' needs the 'ray' backend"):
+        make_backend("local", address="auto")
+    with pytest.raises(TypeError, match="unrecognized keywords"):
+        make_backend("local", runtime_env={})
+
+
+@pytest.mark.parametrize("workers", [0, -2, 1.5, True])
+def test_workers_must_be_a_positive_integer(workers):
+    with pytest.raises(SosmcError, match="workers must be an integer >= 1"):
+        LocalBackend(workers)
+
+
+def test_submit_after_shutdown_raises():
+    b = LocalBackend(1)
+    b.shutdown()
+    with pytest.raises(RuntimeError, match="after shutdown"):
+        b.submit(abs, -1)
+
+
+# ---------------------------------------------------------------------------
+# the local backend
+@pytest.mark.parametrize("workers", [1, 2])
+def test_local_map_keeps_input_order_and_reports_progress(workers, local_pool):
+    calls = []
+    b = LocalBackend(1) if workers == 1 else local_pool
+    out = b.map(pow, [2, 3, 5, 7], [10, 3, 2, 0], progress=lambda d, n: calls.append((d, n)))
+    assert out == [1024, 27, 25, 1]
+    assert calls == [(1, 4), (2, 4), (3, 4), (4, 4)]
+
+
+def test_local_map_unordered_yields_every_index_once(local_pool):
+    items = list(range(12))
+    pairs = list(local_pool.map_unordered(math.factorial, items))
+    assert sorted(i for i, _ in pairs) == items
+    assert all(r == math.factorial(i) for i, r in pairs)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_local_task_exception_propagates(workers, local_pool):
+    b = LocalBackend(1) if workers == 1 else local_pool
+    with pytest.raises(ValueError, match="not defined for negative"):
+        b.map(math.factorial, [3, -1, 4])
+
+
+def test_local_serial_equals_pool_on_leaderboard_episodes(local_pool):
+    tasks = _leaderboard_tasks()[:5]
+    with LocalBackend(1) as serial:
+        a = serial.map(run_episode, *zip(*tasks, strict=True))
+    b = local_pool.map(run_episode, *zip(*tasks, strict=True))
+    assert [e.metrics for e in a] == [e.metrics for e in b]
+    assert [e.scenario for e in a] == [t[1].name for t in tasks]
+
+
+# ---------------------------------------------------------------------------
+# the Ray backend
+def test_ray_and_local_agree_to_the_bit_on_a_small_leaderboard_run(ray_runtime, local_pool):
+    tasks = _leaderboard_tasks()
+    cols = list(zip(*tasks, strict=True))
+    a = local_pool.map(run_episode, *cols)
+    calls = []
+    with make_backend("ray") as rb:
+        assert rb.parallelism == 2
+        b = rb.map(run_episode, *cols, progress=lambda d, n: calls.append(d))
+        info = rb.describe()
+    assert ray_runtime.is_initialized(), "the backend must not stop a runtime it did not start"
+    assert (info["backend"], info["cpus"], info["nodes"]) == ("ray", 2, 1)
+    assert calls == list(range(1, len(tasks) + 1))
+    assert [(e.policy, e.scenario) for e in a] == [(e.policy, e.scenario) for e in b]
+    # identical dicts: every float equal to the bit, same divergence flags and reasons
+    assert [e.metrics for e in a] == [e.metrics for e in b]
+    assert all(not e.error for e in b)
+    # sanity: the reference controller tracks the nominal circle to tens of micrometres
+    nominal_ref = next(e for e in b if e.policy == REFERENCE_LABEL and e.scenario == "nominal")
+    assert 1e-5 < nominal_ref.metrics["rms"] < 2e-4
+
+
+def test_ray_submit_gives_concurrent_futures(ray_runtime):
+    with make_backend("ray") as rb:
+        futs = {rb.submit(pow, 2, k): k for k in range(6)}
+        got = {futs[f]: f.result() for f in as_completed(futs)}
+        unordered = dict(rb.map_unordered(math.factorial, [5, 3, 4]))
+    assert got == {k: 2**k for k in range(6)}
+    assert unordered == {0: 120, 1: 6, 2: 24}
+
+
+def test_ray_task_exception_keeps_its_type(ray_runtime):
+    with make_backend("ray") as rb, pytest.raises(ValueError, match="not defined for negative"):
+        rb.map(math.factorial, [2, -3])
