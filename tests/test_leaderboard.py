@@ -65,6 +65,7 @@ def test_randomized_group_is_one_entry_with_mean_and_worst():
     assert g.rms_mean == pytest.approx(7e-4 / 3, rel=1e-14)
     assert g.rms_worst == pytest.approx(4e-4, rel=1e-14)
     assert (g.n_runs, g.n_diverged) == (3, 0)
+    assert g.run_ratios == pytest.approx({"rnd/0": 1.0, "rnd/1": 2.0, "rnd/2": 4.0}, rel=1e-14)
     assert p.score == pytest.approx(math.sqrt(2.0), rel=1e-14)  # entries: nominal 1, randomized 2
 
 
@@ -212,6 +213,8 @@ def test_table_csv_and_markdown(small_run, tmp_path):
     reader = list(csv.DictReader(io.StringIO(render_csv(rep))))
     assert tuple(reader[0]) == CSV_COLUMNS
     assert len(reader) == 4 * 3  # policies x fixed runs
+    for row in reader:
+        assert float(row["ratio"]) > 0
     ref_nom = next(r for r in reader if r["policy"] == REFERENCE_LABEL and r["scenario"] == "nominal")
     assert float(ref_nom["ratio"]) == 1.0
     assert float(ref_nom["rms"]) == rep["policies"][0]["scenarios"]["nominal"]["runs"][0]["rms"]  # to the digit

@@ -154,7 +154,8 @@ def build_report(
             for fixed in fixed_of[g]:
                 ep = by_key[(ps.label, fixed.name)]
                 m = {k: _json_float(v) for k, v in ep.metrics.items()}
-                runs.append({"scenario": fixed.name, "alpha": fixed.alpha, "seed": fixed.seed, **m,
+                runs.append({"scenario": fixed.name, "alpha": fixed.alpha, "seed": fixed.seed,
+                             "ratio": gs.run_ratios.get(fixed.name), **m,
                              "error": ep.error, "wall_time": round(ep.wall_time, 4)})  # fmt: skip
             entries[g] = {"ratio": gs.ratio, "rms_mean": gs.rms_mean, "rms_worst": gs.rms_worst,
                           "n_runs": gs.n_runs, "n_diverged": gs.n_diverged, "runs": runs}  # fmt: skip
@@ -325,7 +326,11 @@ def render_markdown(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
 
 
 def render_csv(report: dict[str, Any]) -> str:
-    """leaderboard.csv: one row per (policy, fixed scenario), columns :data:`CSV_COLUMNS`."""
+    """leaderboard.csv: one row per (policy, fixed scenario), columns :data:`CSV_COLUMNS`.
+
+    ``ratio`` is the run's ``rms / rms(reference)`` as scored (a diverged run: the bound's);
+    floats are written with ``repr``, so they read back to the digit.
+    """
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(CSV_COLUMNS), lineterminator="\n")
     w.writeheader()
@@ -342,7 +347,7 @@ def render_csv(report: dict[str, Any]) -> str:
                 w.writerow({
                     "rank": p["rank"], "policy": p["label"], "score": repr(p["score"]), "n_diverged": p["n_diverged"],
                     "scenario": r["scenario"], "entry": entry_name, "alpha": r["alpha"], "seed": r["seed"],
-                    "ratio": repr(entry["ratio"]) if entry["n_runs"] == 1 else "",
+                    "ratio": num(r.get("ratio")),
                     "rms_r": num(r["rms_r"]), "rms_phi": num(r["rms_phi"]), "rms": num(r["rms"]),
                     "diverged": r["diverged"], "divergence_time": num(r.get("divergence_time")),
                     "reason": r.get("reason", ""),

@@ -56,6 +56,8 @@ class GroupScore:
         Largest RMS over the runs [m]; None if any run diverged (then the worst case is "diverged").
     n_runs, n_diverged : int
         Runs in the entry (1, or the number of draws) and how many diverged.
+    run_ratios : dict of str to float
+        Fixed scenario -> its ratio ``rho(p, s)``.
     """
 
     ratio: float
@@ -63,6 +65,7 @@ class GroupScore:
     rms_worst: float | None
     n_runs: int
     n_diverged: int
+    run_ratios: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -149,6 +152,7 @@ def score_policies(
                 rms_worst=max(ok) if ok and n_div == 0 else None,
                 n_runs=len(values),
                 n_diverged=n_div,
+                run_ratios=dict(zip(members[g], ratios, strict=True)),
             )
         score = _geomean([gs.ratio for gs in per_group.values()])
         out.append(PolicyScore(label, score, n_div_total, 0, per_group))
