@@ -303,7 +303,8 @@ def plot_episode(
     if window is None:
         window = (n // 2, n - 1)
     k0, k1 = max(0, int(window[0])), min(n, int(window[1]))
-    if k1 <= k0:
+    in_window = k1 > k0  # False when the run ended (diverged) before the metric window
+    if not in_window:
         k0, k1 = 0, n
 
     has_sliding = "s" in internals or "v" in internals
@@ -312,8 +313,8 @@ def plot_episode(
     fig = Figure(figsize=(12.0, 3.4 * rows + 0.6), layout="constrained")
     gs = fig.add_gridspec(rows, 2)
 
-    _panel_xy(fig.add_subplot(gs[0, 0]), ser, k0, k1, error_gain)
-    _panel_errors(fig.add_subplot(gs[0, 1]), ser, k0, k1, result)
+    _panel_xy(fig.add_subplot(gs[0, 0]), ser, k0, k1, error_gain, in_window)
+    _panel_errors(fig.add_subplot(gs[0, 1]), ser, k0, k1, result, in_window)
     ax_ur = fig.add_subplot(gs[1, 0])
     _panel_effort(ax_ur, ser, 0, "radial", "N")
     _panel_effort(fig.add_subplot(gs[1, 1], sharex=ax_ur), ser, 1, "rotational", "N m")
@@ -324,7 +325,7 @@ def plot_episode(
         ax_log = fig.add_subplot(gs[rows - 1, 1], sharex=ax_ur)
     else:
         ax_log = fig.add_subplot(gs[rows - 1, :], sharex=ax_ur)
-    _panel_log_errors(ax_log, ser, k0, k1)
+    _panel_log_errors(ax_log, ser, k0, k1, in_window)
 
     if result.diverged:
         metric = f"DIVERGED at t = {result.divergence_time:.2f} s ({result.reason})"
@@ -336,7 +337,9 @@ def plot_episode(
     return fig
 
 
-def _panel_xy(ax: Any, ser: dict[str, np.ndarray], k0: int, k1: int, error_gain: float | None) -> None:
+def _panel_xy(
+    ax: Any, ser: dict[str, np.ndarray], k0: int, k1: int, error_gain: float | None, in_window: bool
+) -> None:
     p = _polar_to_xy(ser["q"])
     p_d = _polar_to_xy(ser["q_d"])
     e = p[k0:k1] - p_d[k0:k1]
@@ -349,7 +352,8 @@ def _panel_xy(ax: Any, ser: dict[str, np.ndarray], k0: int, k1: int, error_gain:
     ax.plot(p_d[:, 0], p_d[:, 1], color="0.55", lw=1.2, ls="--", label="desired $p_d$")
     ax.plot(p[:, 0], p[:, 1], color="C0", lw=0.9, alpha=0.7, label="actual $p$ (true scale)")
     mag = p_d[k0:k1] + gain * e
-    ax.plot(mag[:, 0], mag[:, 1], color="C1", lw=1.4, label=f"$p_d + {gain:g}\\,(p - p_d)$, last revolution")
+    span = "metric window" if in_window else "whole episode"
+    ax.plot(mag[:, 0], mag[:, 1], color="C1", lw=1.4, label=f"$p_d + {gain:g}\\,(p - p_d)$, {span}")
     ax.plot([0.0], [0.0], marker="o", color="0.2", ms=6, ls="none", label="base (rotational joint)")
     lo = np.minimum(p_d.min(axis=0), 0.0)  # the base at the origin stays in view
     hi = np.maximum(p_d.max(axis=0), 0.0)
@@ -364,45 +368,52 @@ def _panel_xy(ax: Any, ser: dict[str, np.ndarray], k0: int, k1: int, error_gain:
     ax.grid(alpha=0.3)
 
 
-def _shade_window(ax: Any, t: np.ndarray, k0: int, k1: int) -> None:
-    ax.axvspan(t[k0], t[min(k1, len(t) - 1)], color="0.5", alpha=0.08, lw=0, label="metric window")
+def _shade_window(ax: Any, t: np.ndarray, k0: int, k1: int, in_window: bool) -> None:
+    if in_window:
+        ax.axvspan(t[k0], t[min(k1, len(t) - 1)], color="0.5", alpha=0.08, lw=0, label="metric window")
 
 
-def _panel_errors(ax: Any, ser: dict[str, np.ndarray], k0: int, k1: int, result: TrackingResult) -> None:
-    t, err = ser["t"], ser["err"] * _UM
+def _panel_errors(
+    ax: Any, ser: dict[str, np.ndarray], k0: int, k1: int, result: TrackingResult, in_window: bool
+) -> None:
+    raw = ser["err"]
+    fin = raw[k0:k1][np.all(np.isfinite(raw[k0:k1]), axis=1)]
+    shown = float(np.max(np.abs(fin))) if len(fin) else 0.0
+    scale, unit = (_UM, "\u00b5m") if shown < 5e-3 else (1e3, "mm")  # unit of the range on display
+    t, err = ser["t"], raw * scale
     lab_r = "$e_r = r_d - r$"
     lab_p = r"$e_\varphi = r_d(\varphi_d - \varphi)$"
     if result.rms_r is not None and result.rms_phi is not None:
-        lab_r += f" (rms {result.rms_r * _UM:.1f} \u00b5m)"
-        lab_p += f" (rms {result.rms_phi * _UM:.1f} \u00b5m)"
+        lab_r += f" (rms {result.rms_r * scale:.1f} {unit})"
+        lab_p += f" (rms {result.rms_phi * scale:.1f} {unit})"
     ax.plot(t, err[:, 0], color="C0", lw=1.0, label=lab_r)
     ax.plot(t, err[:, 1], color="C3", lw=1.0, label=lab_p)
-    _shade_window(ax, t, k0, k1)
+    _shade_window(ax, t, k0, k1, in_window)
     win = err[k0:k1]
     win = win[np.all(np.isfinite(win), axis=1)]
-    if len(win):
+    if in_window and len(win):
         lim = 1.3 * float(np.max(np.abs(win))) + 1e-9
         full = np.abs(err[np.all(np.isfinite(err), axis=1)])
         peak = float(full.max()) if len(full) else 0.0
         if peak > lim:
             ax.set_ylim(-lim, lim)
             kp = int(np.nanargmax(np.max(np.abs(np.nan_to_num(err, nan=0.0)), axis=1)))
-            ax.text(0.99, 0.03, f"zoomed to the metric window; peak {peak / 1e3:.2f} mm at t = {t[kp]:.2f} s",
+            ax.text(0.99, 0.03, f"zoomed to the metric window; peak {_fmt_len(peak / scale)} at t = {t[kp]:.2f} s",
                     transform=ax.transAxes, ha="right", va="bottom", fontsize=8, color="0.3")
     ax.axhline(0.0, color="0.3", lw=0.6)
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("tracking error [\u00b5m]")
+    ax.set_ylabel(f"tracking error [{unit}]")
     ax.set_title("tracking errors (radial and tangential)")
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
 
 
-def _panel_log_errors(ax: Any, ser: dict[str, np.ndarray], k0: int, k1: int) -> None:
+def _panel_log_errors(ax: Any, ser: dict[str, np.ndarray], k0: int, k1: int, in_window: bool) -> None:
     t, err = ser["t"], np.abs(ser["err"]) * _UM
     floor = 1e-3  # 1 nm: keeps exact zeros (the first sample) on the log axis
     ax.semilogy(t, np.maximum(err[:, 0], floor), color="C0", lw=0.9, label="$|e_r|$")
     ax.semilogy(t, np.maximum(err[:, 1], floor), color="C3", lw=0.9, label=r"$|e_\varphi|$")
-    _shade_window(ax, t, k0, k1)
+    _shade_window(ax, t, k0, k1, in_window)
     pos = err[1:][np.isfinite(err[1:]) & (err[1:] > 0)]
     if len(pos):
         ax.set_ylim(max(floor, 0.3 * float(np.min(pos))), 3.0 * float(np.max(pos)))

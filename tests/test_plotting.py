@@ -131,6 +131,10 @@ def test_diverged_episode_is_plotted(tmp_path):
     assert ro.result.diverged
     fig = plot_episode(ro)
     assert "DIVERGED" in fig._suptitle.get_text()
+    labels = [h for ax in fig.axes for h in ax.get_legend_handles_labels()[1]]
+    assert "metric window" not in labels  # it ended before the metric window: nothing to shade
+    assert any("whole episode" in lab for lab in labels)
+    assert "[mm]" in fig.axes[1].get_ylabel()  # errors of tenths of a metre: not in micrometres
     assert save_episode_plot(ro, tmp_path / "div.svg").stat().st_size > 1000
 
 
