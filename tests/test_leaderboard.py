@@ -331,7 +331,9 @@ def test_cli_writes_files_and_does_not_overwrite(tmp_path, capsys):
     for name in RESULT_FILES:
         assert (out / name).is_file()
     first = json.loads((out / "leaderboard.json").read_text())
-    assert first["provenance"]["command"][:2] == ["sosmc-gym", *first["provenance"]["command"][1:2]]
+    cmd = first["provenance"]["command"]
+    assert cmd[:4] == ["sosmc-gym", "leaderboard", "--out", str(out)]
+    assert {"--no-agents", "--no-ilc", "--no-plots", "--no-progress"} <= set(cmd)
     labels = {p["label"] for p in first["policies"]}
     assert {label for label, _, _ in REFERENCE_POLICIES} <= labels
     before = (out / "leaderboard.json").read_bytes()

@@ -12,7 +12,6 @@ it, which can run arbitrary code: only the shipped models and the files you name
 from __future__ import annotations
 
 import argparse
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -44,6 +43,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--jobs", "-j", type=int, default=2, help="worker processes (1: run in this process)")
     p.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _command_line(args: argparse.Namespace) -> list[str]:
+    """The equivalent command line of the parsed ``args`` (for the provenance)."""
+    cmd = ["sosmc-gym", "leaderboard", "--out", str(args.out), "--jobs", str(args.jobs)]
+    for text in args.policy:
+        cmd += ["--policy", text]
+    for name in args.scenario or []:
+        cmd += ["--scenario", name]
+    for flag in ("force", "no_agents", "no_ilc", "no_plots", "no_progress"):
+        if getattr(args, flag):
+            cmd.append("--" + flag.replace("_", "-"))
+    return cmd
 
 
 def run(args: argparse.Namespace) -> int:
@@ -81,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         task = bar.add_task(f"{len(specs)} policies x {n_runs} runs", total=len(specs) * n_runs)
         lb = run_leaderboard(specs, scenarios, jobs=args.jobs, skipped=skipped,
                              progress=lambda done, total: bar.update(task, completed=done, total=total),
-                             argv=["sosmc-gym", *sys.argv[1:]])  # fmt: skip
+                             argv=_command_line(args))  # fmt: skip
     plots: list[Path] = []
     if not args.no_plots:
         try:
