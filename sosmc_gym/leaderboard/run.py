@@ -25,6 +25,9 @@ from .policies import PolicySpec
 #: Scenarios whose time series are kept (for the xy tracking plot).
 SERIES_SCENARIOS = ("nominal",)
 
+#: Submission order of the policy kinds in the pool (expensive first).
+_COST_RANK = {"ilc": 0, "agent": 1, "sb3": 1, "callable": 2, "reference": 3}
+
 #: Default number of worker processes (this machine has 2 cores).
 DEFAULT_JOBS = 2
 
@@ -169,7 +172,10 @@ def evaluate_all(
     else:
         ctx = get_context("spawn")
         with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=ctx, initializer=_worker_init) as pool:
-            futures = {pool.submit(_run_task, task): i for i, task in enumerate(tasks)}
+            # Longest first (learning and network policies), so that no worker is left with a
+            # long job at the end; the results go back to plan order.
+            order = sorted(range(total), key=lambda i: _COST_RANK.get(tasks[i][0].kind, 2))
+            futures = {pool.submit(_run_task, tasks[i]): i for i in order}
             for n_done, fut in enumerate(as_completed(futures), start=1):
                 results[futures[fut]] = fut.result()
                 if progress:
