@@ -288,6 +288,9 @@ def test_write_atomic_replaces_and_leaves_no_temp(tmp_path):
     write_atomic(target, "one")
     write_atomic(target, "two")
     assert target.read_text() == "two"
+    mask = os.umask(0)
+    os.umask(mask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~mask  # not mkstemp's private 0600
     assert [p.name for p in tmp_path.iterdir()] == ["f.txt"]
 
 
