@@ -51,7 +51,7 @@ FILES = {
 }
 
 #: Default horizon of the extended-horizon experiment [revolutions].
-DEFAULT_REVOLUTIONS = 20
+DEFAULT_REVOLUTIONS = 50
 
 
 @dataclass
@@ -183,45 +183,41 @@ def reproduce(
     pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
     try:
         bar.set("reproduce: grid runs")
-        results = run_specs(all_specs, pool, on_done=bar.update, batched=batched)
+        results = run_specs(all_specs, pool, on_done=bar.update, batched=batched, min_chunks=workers)
         tables = {fig: [_strip(results[s], fig, "grid") for s in specs] for fig, specs in specs_by_fig.items()}
         tasks = edge_tasks(g, tables)
         bar.add_total(len(tasks))
         bar.set("reproduce: bisections")
         edge_results = run_edges(tasks, pool, on_done=bar.update)
+        edges = []
+        n_bisection = 0
+        for task, (edge, rows) in zip(tasks, edge_results, strict=True):
+            edges.append(edge)
+            n_bisection += len(rows)
+            tables[task.figure].extend(_strip(r, task.figure, "bisection") for r in rows)
+        per_rev = [
+            {"controller": s.controller, "gamma": s.gamma, "alpha": s.alpha, "n_revolutions": s.n_revolutions,
+             "revolution": j, "rms_r": rms_r, "rms_phi": rms_phi}
+            for s in specs_by_fig.get("horizon", [])
+            for j, rms_r, rms_phi in results[s]["per_revolution"]
+        ]  # fmt: skip
+        t_sim = time.perf_counter() - t0
+        claims = evaluate_claims(tables, edges, per_rev)
+        pngs: dict[str, bytes] = {}
+        if make_figures:  # drawn in the pool too: matplotlib is the slowest part after batching
+            jobs = {f"{FILES[fig]}.png": (fig, tables[fig]) for fig in ("fig2", "fig3", "fig4", "fig5")}
+            if per_rev:
+                jobs["horizon.png"] = ("horizon", per_rev)
+            bar.set("reproduce: figures")
+            if pool is None:
+                pngs = {name: _figures.render(*job) for name, job in jobs.items()}
+            else:
+                futs = {name: pool.submit(_figures.render, *job) for name, job in jobs.items()}
+                pngs = {name: f.result() for name, f in futs.items()}
     finally:
         if pool is not None:
             pool.shutdown()
         bar.close()
-    edges = []
-    n_bisection = 0
-    for task, (edge, rows) in zip(tasks, edge_results, strict=True):
-        edges.append(edge)
-        n_bisection += len(rows)
-        tables[task.figure].extend(_strip(r, task.figure, "bisection") for r in rows)
-    per_rev = []
-    for s in specs_by_fig.get("horizon", []):
-        r = results[s]
-        for j, rms_r, rms_phi in r["per_revolution"]:
-            per_rev.append(
-                {
-                    "controller": s.controller,
-                    "gamma": s.gamma,
-                    "alpha": s.alpha,
-                    "n_revolutions": s.n_revolutions,
-                    "revolution": j,
-                    "rms_r": rms_r,
-                    "rms_phi": rms_phi,
-                }
-            )
-    t_sim = time.perf_counter() - t0
-    claims = evaluate_claims(tables, edges, per_rev)
-    pngs: dict[str, bytes] = {}
-    if make_figures:
-        for fig in ("fig2", "fig3", "fig4", "fig5"):
-            pngs[f"{FILES[fig]}.png"] = getattr(_figures, fig)(tables[fig])
-        if per_rev:
-            pngs["horizon.png"] = _figures.horizon(per_rev)
     wall = time.perf_counter() - t0
 
     every = [r for rows in tables.values() for r in rows]

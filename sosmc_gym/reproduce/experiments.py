@@ -607,6 +607,7 @@ def run_specs(
     chunk_size: int = 64,
     on_done: Callable[[int], None] | None = None,
     batched: bool = True,
+    min_chunks: int = 1,
 ) -> dict[RunSpec, dict[str, Any]]:
     """Simulate each distinct spec once, in chunks, serially or on ``executor``.
 
@@ -622,6 +623,9 @@ def run_specs(
         Called with the number of runs finished, for a progress bar.
     batched : bool
         Batched environments (:func:`simulate_batch`) instead of one scalar env per run.
+    min_chunks : int
+        Split each group of runs longer than two revolutions into at least this many chunks
+        (the number of workers, so that the long runs do not end up on one core).
 
     Returns
     -------
@@ -629,10 +633,17 @@ def run_specs(
         The result row of every distinct spec.
     """
     unique = list(dict.fromkeys(specs))
-    # long episodes first (so the pool does not end on a straggler), equal horizons together
-    unique.sort(key=lambda s: -s.n_revolutions)
+    # long episodes first (so the pool does not end on a straggler), one horizon per chunk;
+    # a long-horizon group is split over at least ``min_chunks`` chunks (one per worker)
+    groups: dict[int, list[RunSpec]] = {}
+    for s in sorted(unique, key=lambda s: -s.n_revolutions):
+        groups.setdefault(s.n_revolutions, []).append(s)
+    chunks: list[Sequence[RunSpec]] = []
+    for n_rev, group in groups.items():
+        n_chunks = max(math.ceil(len(group) / chunk_size), min_chunks if n_rev > 2 else 1)
+        size = math.ceil(len(group) / n_chunks)
+        chunks.extend(_chunks(group, size))
     out: dict[RunSpec, dict[str, Any]] = {}
-    chunks = list(_chunks(unique, chunk_size))
     if executor is None:
         for chunk in chunks:
             for s, row in zip(chunk, simulate_many(chunk, batched), strict=True):

@@ -38,7 +38,7 @@ def _to_png(fig: Any, dpi: int = 90, colors: int = 128) -> bytes:
     The palette keeps the line art intact and makes the files about 3 times smaller.
     """
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", facecolor="white")
+    fig.savefig(buf, format="png", dpi=dpi, facecolor="white")
     _pyplot().close(fig)
     try:
         from PIL import Image
@@ -101,7 +101,6 @@ def sweep_figure(
 
     fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.8), sharex=True)
     curves = sorted(_curves(rows).items(), key=lambda kv: (kv[0][0] != ORIGINAL, kv[0][1]))
-    n_curves = len(curves)
     any_div = False
     for ax, col, name in zip(axes, ("rms_r", "rms_phi"), ("r", r"$r_d\,\varphi$"), strict=True):
         for i, ((controller, gamma), crow) in enumerate(curves):
@@ -145,11 +144,11 @@ def sweep_figure(
 
         handles.append(Line2D([], [], color="gray", lw=0.8))
         labels.append("nominal")
-    fig.legend(
-        handles, labels, loc="lower center", ncol=min(6, n_curves + 2), frameon=False, bbox_to_anchor=(0.5, -0.08)
-    )
+    ncol = min(len(labels), 6 if max(len(s) for s in labels) <= 14 else 3)
+    n_rows = -(-len(labels) // ncol)
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, frameon=False, bbox_to_anchor=(0.5, 0.0))
     fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.02 + 0.06 * n_rows, 1.0, 1.0))
     return _to_png(fig)
 
 
@@ -243,12 +242,18 @@ def horizon(per_rev: Sequence[Row]) -> bytes:
     axes[0, 0].set_ylabel("RMS of r error [m]")
     axes[1, 0].set_ylabel(r"RMS of $r_d\,\varphi$ error [m]")
     handles, labels = axes[0, -1].get_legend_handles_labels()
-    fig.legend(
-        handles, labels, loc="lower center", ncol=min(8, len(labels)), frameon=False, bbox_to_anchor=(0.5, -0.05)
-    )
+    fig.legend(handles, labels, loc="lower center", ncol=min(8, len(labels)), frameon=False, bbox_to_anchor=(0.5, 0.0))
     fig.suptitle(
         "Extended horizon: RMS over each revolution (alpha = 1 in black; the paper's metric is revolution 2)",
         fontsize=10,
     )
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.05, 1.0, 1.0))
     return _to_png(fig)
+
+
+def render(figure: str, rows: Sequence[Row]) -> bytes:
+    """The PNG of ``figure`` (``"fig2"`` .. ``"fig5"``, ``"horizon"``) from its rows (picklable, for a pool)."""
+    funcs = {"fig2": fig2, "fig3": fig3, "fig4": fig4, "fig5": fig5, "horizon": horizon}
+    if figure not in funcs:
+        raise ValueError(f"Unknown figure {figure!r}. Available: {sorted(funcs)}")
+    return funcs[figure](rows)
