@@ -167,6 +167,10 @@ class RTRobotRenderer:
         self.fps = float(fps if fps is not None else self.env.metadata.get("render_fps", 50))
         self.window: Any = None
         self.clock: Any = None
+        #: True once a window was opened on a driver that shows nothing (no display)
+        self.invisible = False
+        #: warn (gymnasium logger) when the window is invisible
+        self.warn_invisible = True
         self.surf: Any = None
         self._fonts: dict[int, Any] = {}
 
@@ -375,10 +379,24 @@ class RTRobotRenderer:
         """Draw the current state into the window (opened on first use), paced at ``fps``."""
         pg = self.pygame
         if self.window is None:
-            pg.display.init()
-            pg.display.set_caption("sosmc-gym: RT-robot")
-            self.window = pg.display.set_mode((self.width, self.height))
+            try:
+                pg.display.init()
+                pg.display.set_caption("sosmc-gym: RT-robot")
+                self.window = pg.display.set_mode((self.width, self.height))
+            except pg.error as exc:
+                raise SosmcError(
+                    f"cannot open a window ({exc}); render to a file instead: render_mode='rgb_array', "
+                    "or sosmc-gym video --out robot.mp4"
+                ) from exc
             self.clock = pg.time.Clock()
+            self.invisible = pg.display.get_driver() in ("offscreen", "dummy")
+            if self.invisible and self.warn_invisible and "SDL_VIDEODRIVER" not in os.environ:
+                import gymnasium as gym
+
+                gym.logger.warn(
+                    f"no display found (SDL video driver {pg.display.get_driver()!r}): the window is invisible; "
+                    "render to a file instead (sosmc-gym video --out robot.mp4)"
+                )
         surf = self.draw()
         self.window.blit(surf, (0, 0))
         pg.event.pump()

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import sys
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -155,8 +157,15 @@ def run(args: argparse.Namespace) -> int:
     counts = frame_schedule(env.n_steps, env.Ts, args.fps, args.speed)
     writer = None
     if args.window:
+        renderer.warn_invisible = False  # said below, without a Python warning
+        told = []
+
         def sink() -> None:
             renderer.show()
+            if renderer.invisible and not told and "SDL_VIDEODRIVER" not in os.environ:
+                told.append(True)
+                print("no display found: the window is invisible; write a file instead (--out robot.mp4)",
+                      file=sys.stderr)
             if renderer.window_closed():
                 raise _WindowClosed
     elif suffix == ".png":
