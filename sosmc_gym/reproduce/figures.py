@@ -10,6 +10,7 @@ panel (one row of crosses per curve, in the curve's colour).
 from __future__ import annotations
 
 import io
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -18,6 +19,8 @@ import numpy as np
 from .experiments import LINESTYLES, MODIFIED, ORIGINAL, TAU_E_NOMINAL, TAU_M_NOMINAL
 
 Row = dict[str, Any]
+
+_ALPHA = "\N{GREEK SMALL LETTER ALPHA}"
 
 #: Colours per gamma (the line type carries the paper's distinction; colour only helps).
 GAMMA_COLORS = {0.0: "black", 1.0: "tab:blue", 10.0: "tab:green", 100.0: "tab:red"}
@@ -50,6 +53,23 @@ def _to_png(fig: Any, dpi: int = 90, colors: int = 128) -> bytes:
     out = io.BytesIO()
     small.save(out, format="PNG", optimize=True)
     return out.getvalue()
+
+
+def _decade_label(v: float, pos: int) -> str:
+    e = math.log10(v) if v > 0 else math.nan
+    if not math.isfinite(e) or abs(e - round(e)) > 1e-9:
+        return ""
+    return f"{v:g}" if -2 <= round(e) <= 3 else f"1e{round(e):d}"
+
+
+def _log_axis(ax: Any, which: str) -> None:
+    """Logarithmic ``which`` ("x" or "y") axis with plain-text decade labels (no mathtext: faster to draw)."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    getattr(ax, f"set_{which}scale")("log")
+    axis = getattr(ax, f"{which}axis")
+    axis.set_major_formatter(FuncFormatter(_decade_label))
+    axis.set_minor_formatter(NullFormatter())
 
 
 def _curves(rows: Sequence[Row]) -> dict[tuple[str, float], list[Row]]:
@@ -102,7 +122,7 @@ def sweep_figure(
     fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.8), sharex=True)
     curves = sorted(_curves(rows).items(), key=lambda kv: (kv[0][0] != ORIGINAL, kv[0][1]))
     any_div = False
-    for ax, col, name in zip(axes, ("rms_r", "rms_phi"), ("r", r"$r_d\,\varphi$"), strict=True):
+    for ax, col, name in zip(axes, ("rms_r", "rms_phi"), ("r", "r_d·φ"), strict=True):
         for i, ((controller, gamma), crow) in enumerate(curves):
             label, color, ls = style(controller, gamma)
             crow = sorted(crow, key=lambda r: float(r[param]))
@@ -126,9 +146,9 @@ def sweep_figure(
                 )
         if nominal is not None:
             ax.axvline(nominal * x_scale, color="gray", lw=0.8, ls="-", alpha=0.7)
-        ax.set_yscale("log")
+        _log_axis(ax, "y")
         if log_x:
-            ax.set_xscale("log")
+            _log_axis(ax, "x")
         ax.set_xlabel(xlabel)
         ax.set_ylabel(f"RMS of {name} error [m]")
         ax.grid(True, which="both", lw=0.3, alpha=0.5)
@@ -158,7 +178,7 @@ def fig2(rows: Sequence[Row]) -> bytes:
         rows,
         "alpha",
         "Fig. 2: RMS against initial parameter estimates (SOSMC)",
-        r"initial estimate scale $\alpha$, $\hat\theta(0) = \alpha\,\theta_{nom}$",
+        f"initial estimate scale {_ALPHA}  (theta_hat(0) = {_ALPHA} · theta_nom)",
         nominal=1.0,
     )
 
@@ -168,8 +188,8 @@ def fig3(rows: Sequence[Row]) -> bytes:
     return sweep_figure(
         rows,
         "tau_e",
-        r"Fig. 3: RMS against the electrical time constant $\tau_e$ ($L$ varied)",
-        r"$\tau_e$ [ms]",
+        "Fig. 3: RMS against the electrical time constant τ_e (L varied)",
+        "τ_e [ms]",
         x_scale=1e3,
         log_x=True,
         nominal=TAU_E_NOMINAL,
@@ -181,8 +201,8 @@ def fig4(rows: Sequence[Row]) -> bytes:
     return sweep_figure(
         rows,
         "tau_m",
-        r"Fig. 4: RMS against the mechanical time constant $\tau_m$ ($k_m$ varied)",
-        r"$\tau_m$ [ms]",
+        "Fig. 4: RMS against the mechanical time constant τ_m (k_m varied)",
+        "τ_m [ms]",
         x_scale=1e3,
         log_x=True,
         nominal=TAU_M_NOMINAL,
@@ -200,7 +220,7 @@ def fig5(rows: Sequence[Row]) -> bytes:
         rows,
         "alpha",
         "Fig. 5: original against modified SOSMC (without -Lambda s_dot)",
-        r"initial estimate scale $\alpha$",
+        f"initial estimate scale {_ALPHA}",
         nominal=1.0,
         style=style,
     )
@@ -236,11 +256,11 @@ def horizon(per_rev: Sequence[Row]) -> bytes:
         axes[0, jg].set_title(f"gamma = {g:g}", fontsize=10)
         axes[1, jg].set_xlabel("revolution")
         for ax in axes[:, jg]:
-            ax.set_yscale("log")
+            _log_axis(ax, "y")
             ax.grid(True, which="both", lw=0.3, alpha=0.5)
             ax.axvline(2, color="gray", lw=0.8)
     axes[0, 0].set_ylabel("RMS of r error [m]")
-    axes[1, 0].set_ylabel(r"RMS of $r_d\,\varphi$ error [m]")
+    axes[1, 0].set_ylabel("RMS of r_d·φ error [m]")
     handles, labels = axes[0, -1].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(8, len(labels)), frameon=False, bbox_to_anchor=(0.5, 0.0))
     fig.suptitle(
