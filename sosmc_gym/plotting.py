@@ -185,7 +185,7 @@ def rollout_with_internals(
             else:
                 internals[n] = arr
     if label is None:
-        label = _label(controller)
+        label = policy_label(controller)
     return Rollout(
         result=result,
         internals=internals,
@@ -196,7 +196,8 @@ def rollout_with_internals(
     )
 
 
-def _label(controller: Any) -> str:
+def policy_label(controller: Any) -> str:
+    """A short title for a policy: its ``name`` with ``gamma`` and ``alpha``, e.g. ``"sosmc, gamma=100, alpha=1"``."""
     name = getattr(controller, "name", type(controller).__name__)
     parts = [str(name)]
     if getattr(controller, "gamma", None) is not None and name != "pd":

@@ -72,6 +72,7 @@ def episode_from_args(args: argparse.Namespace) -> tuple[ReferenceController, di
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Register the options of ``sosmc-gym plot`` on ``p``."""
     p.epilog = EXAMPLES
     add_episode_arguments(p)
     g = p.add_argument_group("output")
@@ -83,6 +84,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Simulate one episode with the controller's internals recorded and write the figure; returns 0."""
     from rich.console import Console
 
     from ..plotting import PLOT_FORMATS, check_output_path, rollout_with_internals, save_episode_plot

@@ -104,6 +104,7 @@ def frame_schedule(n_steps: int, Ts: float, fps: float, speed: float) -> Counter
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Register the options of ``sosmc-gym video`` on ``p``."""
     p.epilog = EXAMPLES
     add_episode_arguments(p)
     g = p.add_argument_group("video")
@@ -131,12 +132,13 @@ def _parse_size(s: str) -> tuple[int, int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Simulate one episode and write it as a video or a picture, or play it in a window; returns 0."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from ..env import RTRobotEnv
     from ..evaluation import evaluate
-    from ..plotting import _label
+    from ..plotting import policy_label
     from ..rendering import VIDEO_FORMATS, RTRobotRenderer, VideoWriter, ffmpeg_available
 
     controller, env_kwargs = episode_from_args(args)
@@ -151,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.window and suffix not in (*VIDEO_FORMATS, ".png"):
         raise SosmcError(f"Unsupported output file {args.out!r}: the suffix must be one of {[*VIDEO_FORMATS, '.png']}")
     env = RTRobotEnv(**env_kwargs)
-    label = _label(controller)
+    label = policy_label(controller)
     renderer = RTRobotRenderer(env, width=width, height=height, error_gain=args.error_gain, label=label,
                                fps=args.fps)
     counts = frame_schedule(env.n_steps, env.Ts, args.fps, args.speed)
