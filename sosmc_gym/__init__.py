@@ -36,6 +36,7 @@ _VEC = "sosmc_gym.vector_env:make_vector_env"  # native batched env for gym.make
 # The environment truncates at its own horizon (two revolutions by default), so no TimeLimit.
 _register("RTRobot-v0", entry_point="sosmc_gym.env:RTRobotEnv", vector_entry_point=_VEC)  # robot with motors
 _register("RTRobotRigid-v0", entry_point="sosmc_gym.env:RTRobotEnv", vector_entry_point=_VEC, kwargs={"rigid": True})
+_register("RTRobotResidual-v0", entry_point="sosmc_gym.wrappers:make_residual_env")  # SOSMC g100 in the loop, a adds
 
 __all__ = [
     "AdaptiveSOSMC",

@@ -1,0 +1,1 @@
+"""RL baselines of sosmc-gym on Stable-Baselines3: training entry point, hyperparameter table, shipped models."""

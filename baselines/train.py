@@ -1,0 +1,376 @@
+"""Train an RL agent on the RT-robot benchmark with Stable-Baselines3.
+
+Usage (from the repository root)::
+
+    python -m baselines.train --algo ppo --residual sosmc --timesteps 500000 --seed 0
+    sosmc-gym train --algo ppo --residual sosmc --timesteps 500000 --seed 0      # the same
+
+What a run does:
+
+- builds ``n_envs`` training envs (``RTRobotEnv`` with the table's reward settings), wrapped in
+  :class:`sosmc_gym.wrappers.ResidualAction` (``--residual sosmc|kelly|pd``) or
+  :class:`sosmc_gym.wrappers.ScaledObservation` (``--residual none``: a direct agent), optionally
+  in :class:`sosmc_gym.wrappers.DomainRandomization` (``--randomize``: theta, tau_e, tau_m and the
+  base controller's alpha resampled at every reset, ranges in :mod:`baselines.hyperparams`);
+- trains with the hyperparameters of :data:`baselines.hyperparams.HYPERPARAMS` (overrides with
+  ``--set key=value``), TensorBoard logs in ``<out>/tb``, a progress bar;
+- every ``--eval-freq`` steps evaluates the deterministic policy on the benchmark metric
+  (rms_r, rms_phi on the nominal plant; with ``--randomize`` also on off-nominal scenarios) and
+  keeps the best checkpoint ``<out>/best.zip`` (+ ``best.json``);
+- writes periodic checkpoints ``<out>/checkpoints/`` for ``--resume``;
+- saves ``<out>/final.zip`` and, with ``--save-to PATH``, copies the best model and its metadata
+  to ``PATH.zip``/``PATH.json`` (e.g. ``baselines/pretrained/ppo_residual_sosmc``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import shlex
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.hyperparams import ALGOS, DR_ENV_VARIANTS, RANDOMIZATION, get_hyperparams
+
+
+def eval_scenarios(randomize: bool) -> list[Any]:
+    """The benchmark scenarios of the periodic evaluation: the nominal one, or with ``--randomize``
+    every fixed scenario of the leaderboard suite and the draws of its randomized set."""
+    from sosmc_gym.scenarios import SCENARIOS, expand
+
+    if not randomize:
+        return list(expand(SCENARIOS["nominal"]))
+    return [sc for s in SCENARIOS.values() for sc in expand(s)]
+
+
+def resolve_trajectory(spec: Any) -> Any:
+    """A trajectory name, or ``"circle_<P>s"`` for the circle with period ``P`` [s]."""
+    from sosmc_gym.trajectories import Circle
+
+    if isinstance(spec, str) and spec.startswith("circle_") and spec.endswith("s"):
+        return Circle(period=float(spec[len("circle_"):-1]))
+    return spec
+
+
+def wrappers_spec(residual: str, scale: tuple[float, float], gamma: float) -> dict[str, Any]:
+    """The metadata ``"wrappers"`` entry of a task."""
+    if residual == "none":
+        return {"residual": None}
+    from sosmc_gym.wrappers import BASE_CONTROLLERS
+
+    kw: dict[str, Any] = dict(BASE_CONTROLLERS[residual])
+    if "gamma" in kw:
+        kw["gamma"] = float(gamma)
+    kw["alpha"] = 1.0
+    return {"residual": {"base": residual, "base_kwargs": kw, "scale": [float(scale[0]), float(scale[1])]}}
+
+
+def make_env_fn(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize: bool, seed: int) -> Any:
+    """A thunk building one training env (picklable for SubprocVecEnv)."""
+
+    def _thunk() -> Any:
+        from sosmc_gym.agents import wrap_for_task
+        from sosmc_gym.env import RTRobotEnv
+        from sosmc_gym.wrappers import DomainRandomization
+
+        kw = dict(env_kwargs)
+        if "trajectory" in kw:
+            kw["trajectory"] = resolve_trajectory(kw["trajectory"])
+        env = wrap_for_task(RTRobotEnv(**kw), wrappers)
+        if randomize:
+            ranges = dict(RANDOMIZATION)
+            if wrappers.get("residual") is None:
+                ranges["alpha"] = None
+            env = DomainRandomization(env, **ranges)
+        env.reset(seed=seed)
+        return env
+
+    return _thunk
+
+
+def versions() -> dict[str, str]:
+    """Versions of the packages that determine a result."""
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    import sosmc_gym
+
+    return {"python": platform.python_version(), "numpy": np.__version__, "torch": torch.__version__,
+            "stable_baselines3": stable_baselines3.__version__, "gymnasium": gymnasium.__version__,
+            "sosmc_gym": sosmc_gym.__version__}
+
+
+def git_commit() -> str | None:
+    """HEAD of the repository (with ``+dirty`` if the tracked tree differs), or None."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "sosmc_gym", "baselines"], cwd=root,
+                               check=False).returncode != 0
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head + ("+dirty" if dirty else "")
+
+
+def _score(res: Any) -> float:
+    return math.inf if res.diverged else float(res.rms_r + res.rms_phi)
+
+
+class _Evaluator:
+    """Benchmark-metric evaluation of a policy on scenarios, relative to SOSMC gamma=100.
+
+    The score is the ratio ``(rms_r + rms_phi) / (same for SOSMC gamma=100)``: on the nominal
+    scenario alone, or the worst ratio over the scenarios (inf if any diverged).
+    """
+
+    def __init__(self, scenarios: list[Any]) -> None:
+        from sosmc_gym import AdaptiveSOSMC, evaluate
+
+        self.scenarios = scenarios
+        self.reference = {sc.name: evaluate(AdaptiveSOSMC(gamma=100.0, alpha=sc.alpha), sc.make_env(), seed=sc.seed)
+                          for sc in scenarios}
+
+    def __call__(self, agent: Any) -> dict[str, Any]:
+        from sosmc_gym import evaluate
+
+        out: dict[str, Any] = {}
+        ratios = []
+        for sc in self.scenarios:
+            if agent.is_residual:
+                agent.base_alpha = sc.alpha
+            res = evaluate(agent, sc.make_env(), seed=sc.seed)
+            ref = self.reference[sc.name]
+            out[sc.name] = {"rms_r": res.rms_r, "rms_phi": res.rms_phi, "diverged": res.diverged,
+                            "sosmc_g100": {"rms_r": ref.rms_r, "rms_phi": ref.rms_phi, "diverged": ref.diverged}}
+            ratios.append(_score(res) / _score(ref) if math.isfinite(_score(ref)) else 0.0)
+        if agent.is_residual:
+            agent.base_alpha = 1.0
+        out["score"] = float(max(ratios))
+        return out
+
+
+def build_callbacks(args: argparse.Namespace, out: Path, metadata: dict[str, Any]) -> list[Any]:
+    """Checkpointing and periodic benchmark evaluation with best-model selection."""
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+
+    from sosmc_gym.agents import LoadedAgent
+
+    evaluator = _Evaluator(eval_scenarios(args.randomize))
+
+    class BenchmarkEval(BaseCallback):
+        """Evaluate rms_r, rms_phi every ``eval_freq`` steps; keep the best model."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.best = math.inf
+            self.last = -math.inf
+            self.history: list[dict[str, Any]] = []
+
+        def _evaluate(self) -> None:
+            agent = LoadedAgent(self.model, metadata, name="eval")
+            ev = evaluator(agent)
+            nom = ev["nominal"]
+            for label in (sc.name for sc in evaluator.scenarios):
+                r = ev[label]
+                if not r["diverged"]:
+                    self.logger.record(f"benchmark/{label}/rms_r", r["rms_r"])
+                    self.logger.record(f"benchmark/{label}/rms_phi", r["rms_phi"])
+                self.logger.record(f"benchmark/{label}/diverged", float(r["diverged"]))
+            self.logger.record("benchmark/score_vs_sosmc", ev["score"] if math.isfinite(ev["score"]) else 1e9)
+            self.history.append({"timesteps": int(self.num_timesteps), **ev})
+            if ev["score"] < self.best:
+                self.best = ev["score"]
+                self.model.save(str(out / "best.zip"))
+                meta = {**metadata, "timesteps": int(self.num_timesteps), "evaluation": ev,
+                        "wall_time_s": time.time() - metadata["_t0"]}
+                (out / "best.json").write_text(json.dumps(_clean(meta), indent=2))
+            print(f"[eval] t={self.num_timesteps}: nominal rms_r={nom['rms_r']} rms_phi={nom['rms_phi']} "
+                  f"diverged={nom['diverged']} score={ev['score']:.4g} (best {self.best:.4g})", flush=True)
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps - self.last >= args.eval_freq:
+                self.last = self.num_timesteps
+                self._evaluate()
+            return True
+
+        def _on_training_end(self) -> None:
+            self._evaluate()
+
+    n_envs = metadata["hyperparams"]["n_envs"]
+    ckpt = CheckpointCallback(save_freq=max(1, args.checkpoint_freq // n_envs), save_path=str(out / "checkpoints"),
+                              name_prefix="model")
+    return [ckpt, BenchmarkEval()]
+
+
+def _clean(d: Any) -> Any:
+    if isinstance(d, dict):
+        return {k: _clean(v) for k, v in d.items() if not str(k).startswith("_")}
+    if isinstance(d, (list, tuple)):
+        return [_clean(v) for v in d]
+    if isinstance(d, float) and not math.isfinite(d):
+        return None
+    return d
+
+
+def _parse_value(v: str) -> Any:
+    try:
+        return json.loads(v)
+    except json.JSONDecodeError:
+        return v
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments shared by ``python -m baselines.train`` and ``sosmc-gym train``."""
+    p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm")
+    p.add_argument("--residual", choices=("sosmc", "sosmc_modified", "kelly", "pd", "none"), default="sosmc",
+                   help="base controller in the loop ('none': a direct agent)")
+    p.add_argument("--scale", type=float, nargs=2, default=(10.0, 20.0), metavar=("F_N", "T_NM"),
+                   help="residual bound [N, N m]")
+    p.add_argument("--gamma-base", type=float, default=100.0, help="adaptation gain of the base controller")
+    p.add_argument("--timesteps", type=int, default=500_000, help="training environment steps")
+    p.add_argument("--seed", type=int, default=0, help="seed of the model, the envs and torch")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the table's)")
+    p.add_argument("--vec", choices=("dummy", "subproc"), default="dummy",
+                   help="SB3 VecEnv: the env is cheap, so the in-process DummyVecEnv is usually fastest")
+    p.add_argument("--randomize", action="store_true", help="domain randomization (theta, tau_e, tau_m, alpha)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a model hyperparameter (JSON value), e.g. --set learning_rate=1e-4")
+    p.add_argument("--eval-freq", type=int, default=50_000, help="benchmark evaluation every N steps")
+    p.add_argument("--checkpoint-freq", type=int, default=100_000, help="checkpoint every N steps")
+    p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<algo>_<task>_s<seed>)")
+    p.add_argument("--resume", type=Path, default=None, help="continue from a checkpoint .zip (same settings)")
+    p.add_argument("--save-to", type=Path, default=None,
+                   help="copy the best model and its metadata to PATH.zip / PATH.json")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--device", default="cpu", help="torch device")
+
+
+def run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
+    """Train one agent as configured by ``args``; returns 0."""
+    import stable_baselines3 as sb3
+    import torch
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+    task = "direct" if args.residual == "none" else "residual"
+    hp = get_hyperparams(args.algo, task)
+    if args.n_envs is not None:
+        if args.n_envs < 1:
+            raise ValueError(f"--n-envs must be >= 1, got {args.n_envs}")
+        hp["n_envs"] = args.n_envs
+    for item in args.set:
+        if "=" not in item:
+            raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        hp["model"][k] = _parse_value(v)
+    if args.timesteps < 1:
+        raise ValueError(f"--timesteps must be >= 1, got {args.timesteps}")
+    torch.set_num_threads(args.threads)
+    set_random_seed(args.seed)
+    name = f"{args.algo}_{task}{'' if task == 'direct' else '_' + args.residual}{'_dr' if args.randomize else ''}"
+    out = args.out or Path("runs") / f"{name}_s{args.seed}"
+    out.mkdir(parents=True, exist_ok=True)
+
+    wrappers = wrappers_spec(args.residual, tuple(args.scale), args.gamma_base)
+    env_kwargs = dict(hp["env"])
+    n_envs = hp["n_envs"]
+    variants = [dict(DR_ENV_VARIANTS[i % len(DR_ENV_VARIANTS)]) if args.randomize else {} for i in range(n_envs)]
+    fns = [make_env_fn(wrappers, {**env_kwargs, **variants[i]}, args.randomize, args.seed * 1000 + i)
+           for i in range(n_envs)]
+    venv = VecMonitor(SubprocVecEnv(fns) if args.vec == "subproc" and n_envs > 1 else DummyVecEnv(fns))
+    venv.seed(args.seed)
+
+    cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[args.algo]
+    model_kw = dict(hp["model"])
+    pk = dict(model_kw.pop("policy_kwargs", {}))
+    if isinstance(pk.get("activation_fn"), str):
+        pk["activation_fn"] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[pk["activation_fn"]]
+    noise_std = model_kw.pop("action_noise_std", None)
+    if noise_std is not None:
+        model_kw["action_noise"] = NormalActionNoise(np.zeros(2), noise_std * np.ones(2))
+    command = "python -m baselines.train " + " ".join(shlex.quote(a) for a in (argv if argv is not None
+                                                                              else sys.argv[1:]))
+    metadata: dict[str, Any] = {
+        "metadata_version": 1,
+        "name": name,
+        "algo": args.algo,
+        "task": task,
+        "wrappers": wrappers,
+        "randomize": {"ranges": dict(RANDOMIZATION), "env_variants": variants} if args.randomize else None,
+        "hyperparams": {**hp, "model": {**hp["model"]}},
+        "seed": args.seed,
+        "timesteps": 0,
+        "requested_timesteps": args.timesteps,
+        "n_envs": n_envs,
+        "train_env": {"id": "RTRobot-v0", **env_kwargs},
+        "eval_env": {"id": "RTRobot-v0", "kwargs": {}},
+        "versions": versions(),
+        "git_commit": git_commit(),
+        "command": command,
+        "resumed_from": str(args.resume) if args.resume else None,
+        "_t0": time.time(),
+    }
+    if args.resume is not None:
+        if not args.resume.exists():
+            raise ValueError(f"--resume checkpoint not found: {str(args.resume)!r}")
+        model = cls.load(str(args.resume), env=venv, device=args.device, tensorboard_log=str(out / "tb"))
+        remaining = max(0, args.timesteps - int(model.num_timesteps))
+        reset = False
+    else:
+        model = cls("MlpPolicy", venv, seed=args.seed, device=args.device, tensorboard_log=str(out / "tb"),
+                    policy_kwargs=pk, verbose=0, **model_kw)
+        remaining = args.timesteps
+        reset = True
+    callbacks = build_callbacks(args, out, metadata)
+    t0 = time.time()
+    model.learn(total_timesteps=remaining, callback=callbacks, progress_bar=not args.no_progress,
+                reset_num_timesteps=reset, tb_log_name=name)
+    wall = time.time() - t0
+    venv.close()
+    metadata["timesteps"] = int(model.num_timesteps)
+    metadata["wall_time_s"] = wall
+    metadata["throughput_steps_per_s"] = remaining / wall if wall > 0 else None
+    metadata["eval_history"] = callbacks[1].history
+    model.save(str(out / "final.zip"))
+    (out / "final.json").write_text(json.dumps(_clean(metadata), indent=2))
+    best = json.loads((out / "best.json").read_text())
+    best.update({"training_wall_time_s": wall, "training_timesteps": metadata["timesteps"],
+                 "throughput_steps_per_s": metadata["throughput_steps_per_s"],
+                 "eval_history": _clean(callbacks[1].history)})
+    (out / "best.json").write_text(json.dumps(best, indent=2))
+    print(f"trained {metadata['timesteps']} steps in {wall:.1f} s "
+          f"({metadata['throughput_steps_per_s']:.0f} steps/s); best score {callbacks[1].best:.4g}; run folder {out}")
+    if args.save_to is not None:
+        dst = Path(args.save_to)
+        dst = dst.with_suffix("") if dst.suffix == ".zip" else dst
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(out / "best.zip", dst.with_name(dst.name + ".zip"))
+        best["name"] = dst.name
+        dst.with_name(dst.name + ".json").write_text(json.dumps(best, indent=2))
+        print(f"saved {dst}.zip and {dst}.json")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m baselines.train``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    p = argparse.ArgumentParser(prog="python -m baselines.train", description=__doc__.splitlines()[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    add_arguments(p)
+    return run(p.parse_args(argv), argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
