@@ -249,3 +249,12 @@ def test_frame_schedule_real_time_and_slow_motion():
     assert ks[-1] <= 400
     assert sum(fast.values()) == 121
     assert np.all(np.abs(np.diff(ks) - 100 / 30) <= 1)
+
+
+def test_gymnasium_render_checks_pass():
+    """Gymnasium's own checker, render included (it also builds the env in every other render mode)."""
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("RTRobot-v0", render_mode="rgb_array")
+    check_env(env.unwrapped, skip_render_check=False)
+    env.close()
