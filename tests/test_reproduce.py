@@ -6,6 +6,7 @@ import csv
 import json
 import os
 import stat
+import sys
 
 import numpy as np
 import pytest
@@ -274,6 +275,14 @@ def test_force_overwrites_serially_without_figures_nor_batching(tmp_path, quick_
     assert not list(tmp_path.glob("*.png"))
     assert rep.claims[-1].verdict == "not evaluable"  # no extended-horizon runs
     assert rep.n_runs == rep.meta["n_grid_runs"] + rep.meta["n_bisection_runs"]
+
+
+def test_missing_matplotlib_fails_before_any_run(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib raises ImportError
+    out = tmp_path / "out"
+    assert main(["reproduce", "--out", str(out), "--grid", "quick", "--no-progress"]) == 3
+    assert "sosmc-gym[plots]" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_bad_arguments():
