@@ -157,7 +157,7 @@ def reproduce(
         The command line to quote in the report.
     batched : bool
         Run the grid in batched environments (:mod:`sosmc_gym.vector_env`, same results to
-        round-off, about 10 times faster); False runs one scalar env per run through
+        round-off, about 10 times less CPU per run); False runs one scalar env per run through
         :func:`~sosmc_gym.evaluate`. Bisections always use the scalar env.
 
     Returns
