@@ -1,9 +1,11 @@
 """The experiments of the paper (SPEC section 6): grids, one simulation, bisection, a parallel runner.
 
 Every run is one episode of :class:`~sosmc_gym.RTRobotEnv` driven by a reference SOSMC
-through :func:`~sosmc_gym.evaluate`, with the actuator limit effectively off
-(``u_max = U_MAX_OFF`` for the env and the controller): the paper's model has no limit,
-and across these sweeps the stable runs command at most about 123 N and 770 N m.
+through :func:`~sosmc_gym.evaluate` (:func:`simulate`), or one row of a batch in
+:class:`~sosmc_gym.vector_env.RTRobotVectorEnv` with the same control law
+(:func:`simulate_batch`), with the actuator limit effectively off (``u_max = U_MAX_OFF``
+for the env and the controller): the paper's model has no limit. (Stable runs near the
+tau_e onset command up to about 7e4 N; no run reaches 1e6.)
 
 A run is described by a :class:`RunSpec` and gives a result row (a dict with the
 :data:`CSV_FIELDS`). A diverged run has ``rms_r = rms_phi = None`` and a
