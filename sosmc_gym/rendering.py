@@ -253,16 +253,19 @@ class RTRobotRenderer:
         c, s = math.cos(phi), math.sin(phi)
         n = np.array([-s, c]) * half_width
         d = np.array([c, s])
-        corners = np.array([d * a + n, d * b + n, d * b - n, d * a - n])
-        px = [(round(u), round(v)) for u, v in self.world_to_pixel(corners)]
+        corners = self.world_to_pixel(np.array([d * a + n, d * b + n, d * b - n, d * a - n]))
+        if np.max(np.abs(corners)) > 1e4:  # far off screen (a diverged run): gfxdraw takes 16-bit coordinates
+            self.pygame.draw.polygon(self.surf, COLORS[color], [(float(u), float(v)) for u, v in corners])
+            return
+        px = [(round(u), round(v)) for u, v in corners]
         gfx.aapolygon(self.surf, px, COLORS[color])
         gfx.filled_polygon(self.surf, px, COLORS[color])
 
     def _disc(self, p: np.ndarray, radius_px: int, color: str) -> None:
         gfx = self.pygame.gfxdraw
         c, r = self.world_to_pixel(p)
-        if not (math.isfinite(c) and math.isfinite(r)) or abs(c) > 1e5 or abs(r) > 1e5:
-            return
+        if not (math.isfinite(c) and math.isfinite(r)) or abs(c) > 1e4 or abs(r) > 1e4:
+            return  # off screen
         gfx.aacircle(self.surf, round(c), round(r), radius_px, COLORS[color])
         gfx.filled_circle(self.surf, round(c), round(r), radius_px, COLORS[color])
 

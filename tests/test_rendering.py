@@ -258,3 +258,13 @@ def test_gymnasium_render_checks_pass():
     env = gym.make("RTRobot-v0", render_mode="rgb_array")
     check_env(env.unwrapped, skip_render_check=False)
     env.close()
+
+
+def test_far_off_screen_states_render(env):
+    """A diverged run can leave the robot kilometres away: drawing must not overflow."""
+    env.reset(seed=0)
+    env._X[0, 0:2] = (1e18, 0.3)  # r = 1e18 m (state poked directly: this only tests the drawing)
+    env._hist_x[0, 0:2] = (1e18, 0.3)
+    frame = env.render()
+    assert frame.shape == (480, 640, 3)
+    assert not _near(frame, env._renderer.pixel(0.75, 0.0), "effector", radius=4)
