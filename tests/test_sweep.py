@@ -274,3 +274,62 @@ def test_resume_keeps_finished_trials_and_local_equals_ray(ray_runtime, tmp_path
     assert [r["metrics"]["score"] for r in local["trials"]] == [r["metrics"]["score"] for r in first["trials"]]
     again_local = run_sweep(spec, tmp_path / "local", backend="local", num_cpus=2, resume=True)
     assert [r["metrics"] for r in again_local["trials"]] == [r["metrics"] for r in local["trials"]]
+
+
+@pytest.mark.slow
+def test_interrupted_sweep_resumes_where_it_stopped(ray_runtime, tmp_path):
+    """Ctrl-C (SIGINT) a ``sosmc-gym sweep`` run mid-trial, then ``--resume`` it."""
+    import subprocess
+    import sys
+
+    from sosmc_gym.sweep import run_sweep
+
+    spec = tiny_spec(seeds=(0,), timesteps=600, chunks=3)
+    out = tmp_path / "sw"
+    cmd = [sys.executable, "-m", "sosmc_gym.cli", "sweep", "--seeds", "0", "--timesteps", "600", "--chunks", "3",
+           "--n-envs", "1", "--scenarios", "nominal", "--out", str(out), "--verbose", "0", "--num-cpus", "1",
+           *(a for k, v in TINY for a in ("--set", f"{k}={v}"))]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        worker = out / "trials" / "ppo__sosmc__batch_size=50__n_epochs=1__n_steps=100__seed=0" / "worker.json"
+        while time.monotonic() < deadline and proc.poll() is None:
+            if worker.exists() and json.loads(worker.read_text() or "{}").get("chunks_done", 0) >= 1:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the sweep ended before it could be interrupted"
+        proc.send_signal(signal.SIGINT)
+        proc.wait(120)
+    finally:
+        if proc.poll() is None:  # pragma: no cover - the sweep did not stop on SIGINT
+            proc.kill()
+            proc.wait()
+    done_before = json.loads(worker.read_text())["chunks_done"]
+    assert done_before < spec.chunks
+    report = run_sweep(spec, out, backend="ray", resume=True, verbose=0)
+    _check_complete(report, spec)
+    (rec,) = report["trials"]
+    assert rec["attempts"] == 2
+    assert [h["attempts"] for h in rec["history"]][:done_before] == [1] * done_before
+
+
+@pytest.mark.slow
+def test_local_backend_retries_after_a_killed_pool_worker(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from sosmc_gym.sweep import run_sweep
+
+    spec = tiny_spec(timesteps=600, chunks=3)
+    out = tmp_path / "sw"
+    stop, killed = threading.Event(), []
+    killer = threading.Thread(target=_kill_first_running_trial, args=(out, spec.chunks, stop, killed), daemon=True)
+    killer.start()
+    try:
+        report = run_sweep(spec, out, backend="local", num_cpus=2, max_failures=2)
+    finally:
+        stop.set()
+        killer.join(5)
+    assert len(killed) == 1
+    _check_complete(report, spec)
+    victim = next(r for r in report["trials"] if r["trial"].replace("/", "__") == killed[0])
+    assert victim["attempts"] == 2
+    assert victim["history"][0]["attempts"] == 1

@@ -105,6 +105,8 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler, max_concurrent=args.max_concurrent, storage_path=args.storage,
         verbose=args.verbose, plots=not args.no_plots, progress=progress,
     )  # fmt: skip
+    if not console.is_terminal:  # piped or captured: the full table, without wrapping
+        console = Console(width=max(console.width, 160))
     labels = {k: lab for k, lab, _ in METRICS}
     table = Table(title=f"sweep results: mean [95 % bootstrap CI] (IQM) over seeds; wall time "
                         f"{report['wall_time_s']:.1f} s")
