@@ -28,13 +28,18 @@ except ImportError:  # pragma: no cover - the fallback is tested via py_func
     HAVE_NUMBA = False
 
 
-def njit(func: F) -> F:
+def njit(func: F | None = None, *, error_model: str = "python", inline: str = "never") -> Any:
     """Compile ``func`` with ``numba.njit(cache=True)`` if numba is available.
 
     The returned object always has a ``py_func`` attribute holding the original
-    Python function.
+    Python function. ``@njit(error_model="numpy")`` compiles float division without
+    Python's zero-division check (IEEE results instead of ``ZeroDivisionError``), which lets
+    loops vectorize; use it only where no divisor can be zero. ``inline="always"`` inlines
+    the function into its callers at numba's IR level (for kernels that must vectorize).
     """
+    if func is None:
+        return lambda f: njit(f, error_model=error_model, inline=inline)
     if HAVE_NUMBA:
-        return _numba.njit(cache=True)(func)  # type: ignore[no-any-return]
+        return _numba.njit(cache=True, error_model=error_model, inline=inline)(func)
     func.py_func = func  # type: ignore[attr-defined]
     return func

@@ -35,8 +35,8 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import njit
-from .dynamics import N_COEFFS, X_PHI, X_PHI_DOT, X_R, X_R_DOT
-from .integrate import bs32_zoh_into
+from .dynamics import N_COEFFS, X_PHI, X_PHI_DOT, X_R, X_R_DOT, rhs_coefficients
+from .integrate import bs32_zoh_into, bs32_zoh_rows
 
 OBS_NAMES = (
     "r", "phi", "r_dot", "phi_dot",
@@ -130,6 +130,38 @@ def observe_into(
 
 
 @njit
+def _finish_row(
+    i: int,
+    X: np.ndarray,
+    h: np.ndarray,
+    U: np.ndarray,
+    P: np.ndarray,
+    ref_table: np.ndarray,
+    k: np.ndarray,
+    noise: np.ndarray,
+    quant: np.ndarray,
+    obs: np.ndarray,
+    err: np.ndarray,
+    n_evals: np.ndarray,
+    status: np.ndarray,
+    h_next: float,
+    ne: int,
+    ok: bool,
+) -> None:
+    """After the integration of row ``i``: rigid ``f = u``, counters, observation, status."""
+    if P[i, 8] != 0.0:  # rigid
+        X[i, 4] = U[i, 0]
+        X[i, 5] = U[i, 1]
+    h[i] = h_next
+    n_evals[i] = ne
+    k[i] += 1
+    st = observe_into(X[i], ref_table[k[i]], noise[i], quant, obs[i], err[i])
+    if not ok:
+        st = STATUS_NONFINITE
+    status[i] = st
+
+
+@njit
 def _step_row(
     i: int,
     X: np.ndarray,
@@ -149,18 +181,8 @@ def _step_row(
     status: np.ndarray,
     work: np.ndarray,
 ) -> None:
-    rigid = P[i, 8] != 0.0
     h_next, ne, ok = bs32_zoh_into(X[i], U[i], P[i], Ts, rtol, atol, h[i], work)
-    if rigid:
-        X[i, 4] = U[i, 0]
-        X[i, 5] = U[i, 1]
-    h[i] = h_next
-    n_evals[i] = ne
-    k[i] += 1
-    st = observe_into(X[i], ref_table[k[i]], noise[i], quant, obs[i], err[i])
-    if not ok:
-        st = STATUS_NONFINITE
-    status[i] = st
+    _finish_row(i, X, h, U, P, ref_table, k, noise, quant, obs, err, n_evals, status, h_next, ne, ok)
 
 
 @njit
@@ -504,22 +526,34 @@ def vector_step(
     values : ndarray, shape (N, 8)
         Receives ``[q_d, qbar, u, f]`` at the new sample, as :func:`step_single`.
     """
-    work = np.empty((7, N_COEFFS))
-    for i in range(X.shape[0]):
+    n = X.shape[0]
+    Cf = np.empty((n, N_COEFFS))
+    rows = np.empty(n, dtype=np.int64)
+    a2 = np.empty(n)
+    ok = np.ones(n, dtype=np.bool_)
+    m = 0
+    for i in range(n):
         if autoreset[i]:
             _reset_row(i, X, h, U, ref_table, k, noise, quant, Ts, obs, err, n_evals, status)
             _start_episode_stats(i, err, k0, win, ep_evals)
             for j in range(4):
                 terms[i, j] = 0.0
         else:
-            a2 = limit_action_into(actions[i], u_max, U[i])
-            _step_row(i, X, h, U, P, ref_table, k, noise, quant, Ts, rtol, atol, obs, err, n_evals, status, work)
+            a2[i] = limit_action_into(actions[i], u_max, U[i])
+            rhs_coefficients(P[i], Cf[i])
+            rows[m] = i
+            m += 1
+    # the integration: the scalar integrator's arithmetic, LANES robots at a time
+    bs32_zoh_rows(rows[:m], X, U, Cf, Ts, rtol, atol, h, n_evals, ok)
+    for i in range(n):
+        if not autoreset[i]:
+            _finish_row(i, X, h, U, P, ref_table, k, noise, quant, obs, err, n_evals, status, h[i], n_evals[i], ok[i])
             ep_evals[i] += n_evals[i]
             kk = k[i]
             if k0 <= kk < k1:
                 win[i, 0] += err[i, 0] * err[i, 0]
                 win[i, 1] += err[i, 1] * err[i, 1]
-            c_r, c_phi, tracking, control = reward_terms(err[i], a2, inv_l2, reward_clip, control_cost_weight)
+            c_r, c_phi, tracking, control = reward_terms(err[i], a2[i], inv_l2, reward_clip, control_cost_weight)
             terms[i, 0] = c_r
             terms[i, 1] = c_phi
             terms[i, 2] = tracking

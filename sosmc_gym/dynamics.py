@@ -107,33 +107,53 @@ def rhs_coefficients(p: np.ndarray, c: np.ndarray) -> None:
     c[C_RIGID] = p[P_RIGID]
 
 
+@njit(error_model="numpy", inline="always")  # divisors theta1 and H22 > 0 (PlantParams checks)
+def rhs_values(
+    x0: float,
+    x2: float,
+    x3: float,
+    x4: float,
+    x5: float,
+    u0: float,
+    u1: float,
+    theta1: float,
+    theta2: float,
+    theta3: float,
+    inv_theta1: float,
+    r_over_L: float,
+    bemf_r: float,
+    bemf_phi: float,
+    rigid: float,
+) -> tuple[float, float, float, float, float, float]:
+    """The plant ODE (eq. 4 and the motor law) on scalars: ``x_dot`` as a 6-tuple.
+
+    ``x0, x2, x3, x4, x5`` are ``r, r_dot, phi_dot, F, T`` (``phi`` does not enter), ``u0, u1``
+    the held command, and the remaining arguments the coefficients of
+    :func:`rhs_coefficients` in order. Branch-free (the rigid case selects ``f = u`` and
+    ``f_dot = 0``), so that loops over many robots vectorize. The one implementation of the
+    equations: :func:`rhs_from_coefficients` and the integrators call it.
+    """
+    is_rigid = rigid != 0.0
+    F = u0 if is_rigid else x4
+    T = u1 if is_rigid else x5
+    r = x0
+    a = theta1 * r - theta2
+    d2 = (F + a * x3 * x3) * inv_theta1
+    d3 = (T - 2.0 * a * x2 * x3) / (theta1 * r * r - 2.0 * theta2 * r + theta3)
+    d4 = 0.0 if is_rigid else r_over_L * (u0 - x4) - bemf_r * x2
+    d5 = 0.0 if is_rigid else r_over_L * (u1 - x5) - bemf_phi * x3
+    return x2, x3, d2, d3, d4, d5
+
+
 @njit
 def rhs_from_coefficients(x: np.ndarray, u: np.ndarray, c: np.ndarray, out: np.ndarray) -> None:
     """The plant ODE (eq. 4 and the motor law) with coefficients from :func:`rhs_coefficients`."""
-    theta1 = c[C_THETA1]
-    theta2 = c[C_THETA2]
-    r = x[X_R]
-    r_dot = x[X_R_DOT]
-    phi_dot = x[X_PHI_DOT]
-    rigid = c[C_RIGID] != 0.0
-    if rigid:
-        F = u[0]
-        T = u[1]
-    else:
-        F = x[X_F]
-        T = x[X_T]
-    a = theta1 * r - theta2
-    out[X_R] = r_dot
-    out[X_PHI] = phi_dot
-    out[X_R_DOT] = (F + a * phi_dot * phi_dot) * c[C_INV_THETA1]
-    out[X_PHI_DOT] = (T - 2.0 * a * r_dot * phi_dot) / (theta1 * r * r - 2.0 * theta2 * r + c[C_THETA3])
-    if rigid:
-        out[X_F] = 0.0
-        out[X_T] = 0.0
-    else:
-        k = c[C_R_OVER_L]
-        out[X_F] = k * (u[0] - x[X_F]) - c[C_BEMF_R] * r_dot
-        out[X_T] = k * (u[1] - x[X_T]) - c[C_BEMF_PHI] * phi_dot
+    d = rhs_values(
+        x[X_R], x[X_R_DOT], x[X_PHI_DOT], x[X_F], x[X_T], u[0], u[1],
+        c[C_THETA1], c[C_THETA2], c[C_THETA3], c[C_INV_THETA1], c[C_R_OVER_L], c[C_BEMF_R], c[C_BEMF_PHI], c[C_RIGID],
+    )  # fmt: skip
+    for j in range(6):
+        out[j] = d[j]
 
 
 @njit

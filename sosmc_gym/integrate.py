@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import njit
-from .dynamics import N_COEFFS, rhs_coefficients, rhs_from_coefficients
+from .dynamics import N_COEFFS, rhs_coefficients, rhs_values
 
 #: Default relative tolerance of the step-size control. With it, the benchmark metric is
 #: within 1e-3 (relative) of a DOP853 rtol=1e-10 reference (tests/test_integrate.py).
@@ -37,18 +37,128 @@ _MIN_FACTOR = 0.2
 _MAX_FACTOR = 5.0
 
 
-@njit
-def _err_norm(x: np.ndarray, x_new: np.ndarray, e: np.ndarray, rtol: float, atol: float) -> float:
+@njit(error_model="numpy", inline="always")
+def _step_factor_accept(err: float) -> float:
+    if err == 0.0:
+        return _MAX_FACTOR
+    return min(_MAX_FACTOR, max(_MIN_FACTOR, _SAFETY * err ** (-1.0 / 3.0)))
+
+
+@njit(error_model="numpy", inline="always")
+def _step_factor_reject(err: float) -> float:
+    if err != err:  # NaN: non-finite stage values
+        return _MIN_FACTOR
+    return max(_MIN_FACTOR, _SAFETY * err ** (-1.0 / 3.0))
+
+
+@njit(error_model="numpy", inline="always")
+def _err_comp(m: float, xi: float, yi: float, ei: float, rtol: float, atol: float) -> float:
+    sc = atol + rtol * max(abs(xi), abs(yi))
+    v = abs(ei) / sc
+    return m if v <= m else v  # also propagates NaN
+
+
+@njit(error_model="numpy", inline="always")
+def _bs3_trial(
+    x0: float,
+    x1: float,
+    x2: float,
+    x3: float,
+    x4: float,
+    x5: float,
+    k0: float,
+    k1: float,
+    k2: float,
+    k3: float,
+    k4: float,
+    k5: float,
+    u0: float,
+    u1: float,
+    c0: float,
+    c1: float,
+    c2: float,
+    c3: float,
+    c4: float,
+    c5: float,
+    c6: float,
+    c7: float,
+    h: float,
+    rtol: float,
+    atol: float,
+) -> tuple[float, float, float, float, float, float, float, float, float, float, float, float, float]:
+    """One trial step of Bogacki-Shampine 3(2) from ``x`` with first stage ``k`` (FSAL).
+
+    Returns the 3rd-order solution ``y`` (6 values), its stage ``f(y)`` (6 values, the next
+    first stage) and the error norm. Scalars only, so that the same arithmetic runs in the
+    scalar integrator and, lane by lane, in the batched one.
+    """
+    # stage 2 (phi, x1, does not enter the ODE: its stage values are not formed)
+    a = rhs_values(
+        x0 + 0.5 * h * k0,
+        x2 + 0.5 * h * k2,
+        x3 + 0.5 * h * k3,
+        x4 + 0.5 * h * k4,
+        x5 + 0.5 * h * k5,
+        u0,
+        u1,
+        c0,
+        c1,
+        c2,
+        c3,
+        c4,
+        c5,
+        c6,
+        c7,
+    )
+    # stage 3
+    b = rhs_values(
+        x0 + 0.75 * h * a[0],
+        x2 + 0.75 * h * a[2],
+        x3 + 0.75 * h * a[3],
+        x4 + 0.75 * h * a[4],
+        x5 + 0.75 * h * a[5],
+        u0,
+        u1,
+        c0,
+        c1,
+        c2,
+        c3,
+        c4,
+        c5,
+        c6,
+        c7,
+    )
+    y0 = x0 + h * (2.0 / 9.0 * k0 + 1.0 / 3.0 * a[0] + 4.0 / 9.0 * b[0])
+    y1 = x1 + h * (2.0 / 9.0 * k1 + 1.0 / 3.0 * a[1] + 4.0 / 9.0 * b[1])
+    y2 = x2 + h * (2.0 / 9.0 * k2 + 1.0 / 3.0 * a[2] + 4.0 / 9.0 * b[2])
+    y3 = x3 + h * (2.0 / 9.0 * k3 + 1.0 / 3.0 * a[3] + 4.0 / 9.0 * b[3])
+    y4 = x4 + h * (2.0 / 9.0 * k4 + 1.0 / 3.0 * a[4] + 4.0 / 9.0 * b[4])
+    y5 = x5 + h * (2.0 / 9.0 * k5 + 1.0 / 3.0 * a[5] + 4.0 / 9.0 * b[5])
+    d = rhs_values(y0, y2, y3, y4, y5, u0, u1, c0, c1, c2, c3, c4, c5, c6, c7)
     m = 0.0
-    for i in range(x.shape[0]):
-        sc = atol + rtol * max(abs(x[i]), abs(x_new[i]))
-        v = abs(e[i]) / sc
-        if not v <= m:  # also propagates NaN
-            m = v
-    return m
+    m = _err_comp(m, x0, y0, h * (-5.0 / 72.0 * k0 + 1.0 / 12.0 * a[0] + 1.0 / 9.0 * b[0] - 0.125 * d[0]), rtol, atol)
+    m = _err_comp(m, x1, y1, h * (-5.0 / 72.0 * k1 + 1.0 / 12.0 * a[1] + 1.0 / 9.0 * b[1] - 0.125 * d[1]), rtol, atol)
+    m = _err_comp(m, x2, y2, h * (-5.0 / 72.0 * k2 + 1.0 / 12.0 * a[2] + 1.0 / 9.0 * b[2] - 0.125 * d[2]), rtol, atol)
+    m = _err_comp(m, x3, y3, h * (-5.0 / 72.0 * k3 + 1.0 / 12.0 * a[3] + 1.0 / 9.0 * b[3] - 0.125 * d[3]), rtol, atol)
+    m = _err_comp(m, x4, y4, h * (-5.0 / 72.0 * k4 + 1.0 / 12.0 * a[4] + 1.0 / 9.0 * b[4] - 0.125 * d[4]), rtol, atol)
+    m = _err_comp(m, x5, y5, h * (-5.0 / 72.0 * k5 + 1.0 / 12.0 * a[5] + 1.0 / 9.0 * b[5] - 0.125 * d[5]), rtol, atol)
+    return y0, y1, y2, y3, y4, y5, d[0], d[1], d[2], d[3], d[4], d[5], m
 
 
-@njit
+@njit(error_model="numpy", inline="always")
+def _control(err: float, h_try: float, h: float, last: bool, Ts: float) -> tuple[bool, float]:
+    """Accept/reject a trial step and propose the next step size (the proposal carries over samples)."""
+    if err <= 1.0:
+        fac = _step_factor_accept(err)
+        if not last:
+            return True, h_try * fac
+        # a step shortened to land on the sample keeps the longer proposal
+        h_new = h_try * fac if h_try >= h else max(h, h_try * fac)
+        return True, min(h_new, Ts)
+    return False, h_try * _step_factor_reject(err)
+
+
+@njit(error_model="numpy")
 def bs32_zoh_into(
     x: np.ndarray,
     u: np.ndarray,
@@ -76,7 +186,7 @@ def bs32_zoh_into(
     h : float
         Proposed first step size [s] (the previous call's ``h_next``).
     work : ndarray, shape (7, 8)
-        Scratch space.
+        Scratch space (row 6 receives the ODE coefficients).
 
     Returns
     -------
@@ -88,64 +198,252 @@ def bs32_zoh_into(
         False if the state became non-finite or the step size collapsed; ``x`` then
         holds the last accepted (finite) state.
     """
-    k1 = work[0, :6]
-    k2 = work[1, :6]
-    k3 = work[2, :6]
-    k4 = work[3, :6]
-    y = work[4, :6]
-    y_new = work[5, :6]
     c = work[6]
     rhs_coefficients(p, c)
-    n = x.shape[0]
+    return _bs32_zoh_coeffs(x, u[0], u[1], c, Ts, rtol, atol, h)
+
+
+@njit(error_model="numpy")
+def _bs32_zoh_coeffs(
+    x: np.ndarray, u0: float, u1: float, c: np.ndarray, Ts: float, rtol: float, atol: float, h: float
+) -> tuple[float, int, bool]:
+    c0, c1, c2, c3, c4, c5, c6, c7 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+    x0, x1, x2, x3, x4, x5 = x[0], x[1], x[2], x[3], x[4], x[5]
+    k = rhs_values(x0, x2, x3, x4, x5, u0, u1, c0, c1, c2, c3, c4, c5, c6, c7)
+    k0, k1, k2, k3, k4, k5 = k
     t = 0.0
-    n_eval = 0
+    n_eval = 1
     h = min(h, Ts)
     h_min = 1e-10 * Ts
-    rhs_from_coefficients(x, u, c, k1)
-    n_eval += 1
+    h_next = Ts / 8.0
+    ok = False
     for _ in range(MAX_STEPS_PER_SAMPLE):
         last = False
         h_try = h
         if t + h_try >= Ts * (1.0 - 1e-12):
             h_try = Ts - t
             last = True
-        for i in range(n):
-            y[i] = x[i] + 0.5 * h_try * k1[i]
-        rhs_from_coefficients(y, u, c, k2)
-        for i in range(n):
-            y[i] = x[i] + 0.75 * h_try * k2[i]
-        rhs_from_coefficients(y, u, c, k3)
-        for i in range(n):
-            y_new[i] = x[i] + h_try * (2.0 / 9.0 * k1[i] + 1.0 / 3.0 * k2[i] + 4.0 / 9.0 * k3[i])
-        rhs_from_coefficients(y_new, u, c, k4)
+        r = _bs3_trial(x0, x1, x2, x3, x4, x5, k0, k1, k2, k3, k4, k5, u0, u1, c0, c1, c2, c3, c4, c5, c6, c7,
+                       h_try, rtol, atol)  # fmt: skip
         n_eval += 3
-        for i in range(n):
-            y[i] = h_try * (-5.0 / 72.0 * k1[i] + 1.0 / 12.0 * k2[i] + 1.0 / 9.0 * k3[i] - 0.125 * k4[i])
-        err = _err_norm(x, y_new, y, rtol, atol)
-        if err <= 1.0:
-            for i in range(n):
-                x[i] = y_new[i]
-                k1[i] = k4[i]
+        accepted, h = _control(r[12], h_try, h, last, Ts)
+        if accepted:
+            x0, x1, x2, x3, x4, x5 = r[0], r[1], r[2], r[3], r[4], r[5]
+            k0, k1, k2, k3, k4, k5 = r[6], r[7], r[8], r[9], r[10], r[11]
             t += h_try
-            if err == 0.0:
-                fac = _MAX_FACTOR
+            if last:
+                h_next = h
+                ok = True
+                break
+        elif h < h_min:
+            break
+    x[0], x[1], x[2], x[3], x[4], x[5] = x0, x1, x2, x3, x4, x5
+    return h_next, n_eval, ok
+
+
+#: Robots integrated in lockstep by :func:`bs32_zoh_rows` (SIMD lanes).
+LANES = 16
+
+
+@njit(error_model="numpy")
+def bs32_zoh_rows(
+    rows: np.ndarray,
+    X: np.ndarray,
+    U: np.ndarray,
+    Cf: np.ndarray,
+    Ts: float,
+    rtol: float,
+    atol: float,
+    h: np.ndarray,
+    n_evals: np.ndarray,
+    ok: np.ndarray,
+) -> None:
+    """:func:`bs32_zoh_into` for many robots, ``LANES`` at a time in lockstep (vectorized).
+
+    Every robot runs exactly the scalar integrator's arithmetic (:func:`_bs3_trial`,
+    :func:`_control`, same order), so the results are bitwise those of
+    :func:`bs32_zoh_into`; only the scheduling differs: a lane that lands on the sample (or
+    fails) hands its robot back and takes the next one, so lanes stay busy whatever the
+    spread of step counts.
+
+    Parameters
+    ----------
+    rows : ndarray of int64, shape (M,)
+        Robots to advance (indices into the arrays below).
+    X : ndarray, shape (N, 6)
+        Plant states; rows ``rows`` are advanced over one sample in place.
+    U : ndarray, shape (N, 2)
+        Held commands [N, N m].
+    Cf : ndarray, shape (N, 8)
+        ODE coefficients per robot (:func:`~sosmc_gym.dynamics.rhs_coefficients`).
+    Ts, rtol, atol : float
+        Sample time [s] and tolerances.
+    h : ndarray, shape (N,)
+        Step proposals [s]; replaced by ``h_next``.
+    n_evals : ndarray of int64, shape (N,)
+        Receive the right-hand-side evaluations.
+    ok : ndarray of bool, shape (N,)
+        Receive the success flags.
+    """
+    L = LANES
+    # all lane state in one flat buffer S[field * L + lane]: one base pointer and constant
+    # strides, so that the compiler proves the lanes independent and vectorizes the loop
+    S = np.zeros(_NF * L)
+    for ln in range(L):  # idle lanes hold a harmless finite state
+        S[(_FC + 0) * L + ln] = 1.0
+        S[(_FC + 2) * L + ln] = 1.0
+        S[(_FC + 3) * L + ln] = 1.0
+        S[_FH * L + ln] = Ts
+    lrow = np.full(L, -1, dtype=np.int64)
+    n_lanes = lrow.shape[0]  # = L, but a run-time trip count (a constant one is unrolled, not vectorized)
+    oX0 = np.uint64((_FX + 0) * L)
+    oX1 = np.uint64((_FX + 1) * L)
+    oX2 = np.uint64((_FX + 2) * L)
+    oX3 = np.uint64((_FX + 3) * L)
+    oX4 = np.uint64((_FX + 4) * L)
+    oX5 = np.uint64((_FX + 5) * L)
+    oK0 = np.uint64((_FK + 0) * L)
+    oK1 = np.uint64((_FK + 1) * L)
+    oK2 = np.uint64((_FK + 2) * L)
+    oK3 = np.uint64((_FK + 3) * L)
+    oK4 = np.uint64((_FK + 4) * L)
+    oK5 = np.uint64((_FK + 5) * L)
+    oU0 = np.uint64((_FU + 0) * L)
+    oU1 = np.uint64((_FU + 1) * L)
+    oC0 = np.uint64((_FC + 0) * L)
+    oC1 = np.uint64((_FC + 1) * L)
+    oC2 = np.uint64((_FC + 2) * L)
+    oC3 = np.uint64((_FC + 3) * L)
+    oC4 = np.uint64((_FC + 4) * L)
+    oC5 = np.uint64((_FC + 5) * L)
+    oC6 = np.uint64((_FC + 6) * L)
+    oC7 = np.uint64((_FC + 7) * L)
+    oT = np.uint64(_FT * L)
+    oH = np.uint64(_FH * L)
+    oY0 = np.uint64((_FY + 0) * L)
+    oY1 = np.uint64((_FY + 1) * L)
+    oY2 = np.uint64((_FY + 2) * L)
+    oY3 = np.uint64((_FY + 3) * L)
+    oY4 = np.uint64((_FY + 4) * L)
+    oY5 = np.uint64((_FY + 5) * L)
+    oD0 = np.uint64((_FD + 0) * L)
+    oD1 = np.uint64((_FD + 1) * L)
+    oD2 = np.uint64((_FD + 2) * L)
+    oD3 = np.uint64((_FD + 3) * L)
+    oD4 = np.uint64((_FD + 4) * L)
+    oD5 = np.uint64((_FD + 5) * L)
+    oERR = np.uint64(_FERR * L)
+    oHT = np.uint64(_FHT * L)
+    oLAST = np.uint64(_FLAST * L)
+    h_min = 1e-10 * Ts
+    t_land = Ts * (1.0 - 1e-12)
+    max_it = float(MAX_STEPS_PER_SAMPLE)
+    M = rows.shape[0]
+    nxt = 0
+    n_active = 0
+    for ln in range(L):
+        if nxt < M:
+            _load_lane(ln, rows[nxt], X, U, Cf, h, Ts, S, lrow)
+            nxt += 1
+            n_active += 1
+    while n_active > 0:
+        for ln in range(n_lanes):  # vectorized: one trial step in every lane
+            # unsigned indices: no negative-index wrap-around, so LLVM sees constant strides
+            v = np.uint64(ln)
+            tl = S[oT + v]
+            hl = S[oH + v]
+            last = tl + hl >= t_land
+            h_try = Ts - tl if last else hl
+            r = _bs3_trial(
+                S[oX0 + v], S[oX1 + v], S[oX2 + v], S[oX3 + v], S[oX4 + v], S[oX5 + v],
+                S[oK0 + v], S[oK1 + v], S[oK2 + v], S[oK3 + v], S[oK4 + v], S[oK5 + v],
+                S[oU0 + v], S[oU1 + v],
+                S[oC0 + v], S[oC1 + v], S[oC2 + v], S[oC3 + v], S[oC4 + v], S[oC5 + v], S[oC6 + v], S[oC7 + v],
+                h_try, rtol, atol,
+            )  # fmt: skip
+            S[oY0 + v] = r[0]
+            S[oY1 + v] = r[1]
+            S[oY2 + v] = r[2]
+            S[oY3 + v] = r[3]
+            S[oY4 + v] = r[4]
+            S[oY5 + v] = r[5]
+            S[oD0 + v] = r[6]
+            S[oD1 + v] = r[7]
+            S[oD2 + v] = r[8]
+            S[oD3 + v] = r[9]
+            S[oD4 + v] = r[10]
+            S[oD5 + v] = r[11]
+            S[oERR + v] = r[12]
+            S[oHT + v] = h_try
+            S[oLAST + v] = 1.0 if last else 0.0
+        for ln in range(L):  # per lane: the step-size control (pow does not vectorize), hand-over
+            i = lrow[ln]
+            if i < 0:
+                continue
+            h_try = S[_FHT * L + ln]
+            last = S[_FLAST * L + ln] != 0.0
+            accepted, h_new = _control(S[_FERR * L + ln], h_try, S[_FH * L + ln], last, Ts)
+            S[_FH * L + ln] = h_new
+            S[_FNE * L + ln] += 3.0
+            S[_FIT * L + ln] += 1.0
+            state = 0  # 0: go on, 1: landed on the sample, 2: failed
+            if accepted:
+                for j in range(6):
+                    S[(_FX + j) * L + ln] = S[(_FY + j) * L + ln]
+                    S[(_FK + j) * L + ln] = S[(_FD + j) * L + ln]
+                S[_FT * L + ln] += h_try
+                if last:
+                    state = 1
+            elif h_new < h_min:
+                state = 2
+            if state == 0 and S[_FIT * L + ln] >= max_it:
+                state = 2
+            if state == 0:
+                continue
+            for j in range(6):
+                X[i, j] = S[(_FX + j) * L + ln]
+            n_evals[i] = int(S[_FNE * L + ln])
+            if state == 1:
+                h[i] = h_new
+                ok[i] = True
             else:
-                fac = min(_MAX_FACTOR, max(_MIN_FACTOR, _SAFETY * err ** (-1.0 / 3.0)))
-            if not last:
-                h = h_try * fac
+                h[i] = Ts / 8.0
+                ok[i] = False
+            if nxt < M:
+                _load_lane(ln, rows[nxt], X, U, Cf, h, Ts, S, lrow)
+                nxt += 1
             else:
-                # a step shortened to land on the sample keeps the longer proposal
-                h = h_try * fac if h_try >= h else max(h, h_try * fac)
-                return min(h, Ts), n_eval, True
-        else:
-            if err != err:  # NaN: non-finite stage values
-                fac = _MIN_FACTOR
-            else:
-                fac = max(_MIN_FACTOR, _SAFETY * err ** (-1.0 / 3.0))
-            h = h_try * fac
-            if h < h_min:
-                return Ts / 8.0, n_eval, False
-    return Ts / 8.0, n_eval, False
+                lrow[ln] = -1
+                n_active -= 1
+
+
+# fields of the lane buffer of bs32_zoh_rows
+_FX, _FK, _FU, _FC, _FT, _FH, _FNE, _FIT = 0, 6, 12, 14, 22, 23, 24, 25  # state of the lane's robot
+_FY, _FD, _FERR, _FHT, _FLAST = 26, 32, 38, 39, 40  # result of the lane's trial step
+_NF = 41
+
+
+@njit(error_model="numpy")
+def _load_lane(
+    ln: int, i: int, X: np.ndarray, U: np.ndarray, Cf: np.ndarray, h: np.ndarray, Ts: float,
+    S: np.ndarray, lrow: np.ndarray,
+) -> None:  # fmt: skip
+    L = LANES
+    for j in range(6):
+        S[(_FX + j) * L + ln] = X[i, j]
+    S[_FU * L + ln] = U[i, 0]
+    S[(_FU + 1) * L + ln] = U[i, 1]
+    for j in range(8):
+        S[(_FC + j) * L + ln] = Cf[i, j]
+    k = rhs_values(X[i, 0], X[i, 2], X[i, 3], X[i, 4], X[i, 5], U[i, 0], U[i, 1],
+                   Cf[i, 0], Cf[i, 1], Cf[i, 2], Cf[i, 3], Cf[i, 4], Cf[i, 5], Cf[i, 6], Cf[i, 7])  # fmt: skip
+    for j in range(6):
+        S[(_FK + j) * L + ln] = k[j]
+    S[_FT * L + ln] = 0.0
+    S[_FH * L + ln] = min(h[i], Ts)
+    S[_FNE * L + ln] = 1.0
+    S[_FIT * L + ln] = 0.0
+    lrow[ln] = i
 
 
 def integrate_sample(

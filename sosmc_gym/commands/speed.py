@@ -1,11 +1,24 @@
-"""``sosmc-gym speed``: env steps per second against Gymnasium's Pendulum-v1, measured in the same run."""
+"""``sosmc-gym speed``: env steps per second, measured in the same run as Gymnasium's own envs.
+
+Scalar (default): ``gym.make("RTRobot-v0")`` against ``Pendulum-v1``, both driven by random
+actions. ``--vector``: the native batched env (``gym.make_vec(..., vectorization_mode=
+"vector_entry_point")``) at several ``N`` with random actions and with the batched SOSMC in
+the loop, next to Gymnasium's batched ``CartPole-v1`` and a ``SyncVectorEnv`` over our scalar
+env at the same ``N``, plus the peak memory of the largest batch.
+"""
 
 from __future__ import annotations
 
 import argparse
+import gc
+import resource
 import time
+import tracemalloc
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from rich.console import Console
 from rich.table import Table
 
@@ -27,16 +40,99 @@ def steps_per_second(env: gym.Env, n_steps: int, seed: int = 0) -> float:
     return n_steps / (time.perf_counter() - t0)
 
 
+# ---------------------------------------------------------------------------
+# batched measurements
+def _random_policy(env: Any, seed: int) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    env.action_space.seed(seed)
+    bank = [env.action_space.sample() for _ in range(16)]  # pre-drawn: the env is timed, not the RNG
+    count = [0]
+
+    def act(obs: np.ndarray, start: np.ndarray) -> np.ndarray:
+        count[0] += 1
+        return bank[count[0] % 16]
+
+    return act
+
+
+def _sosmc_policy(env: Any, seed: int) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    from ..controllers import AdaptiveSOSMC
+
+    ctrl = AdaptiveSOSMC(gamma=100.0)
+    ctrl.bind_env(env)
+
+    def act(obs: np.ndarray, start: np.ndarray) -> np.ndarray:
+        return ctrl.predict(obs, episode_start=start)[0]
+
+    return act
+
+
+Policy = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def vector_steps_per_second(env: Any, policy: Callable[[Any, int], Policy], seconds: float, seed: int = 0) -> float:
+    """Env-steps per second (``num_envs`` x batched steps per second) of a Gymnasium vector env.
+
+    The env autoresets by itself; the policy's time is included (it is part of the loop).
+    Runs a short warm-up, then at least ``seconds`` of batched steps.
+    """
+    act = policy(env, seed)
+    obs, _ = env.reset(seed=seed)
+    start = np.ones(env.num_envs, dtype=bool)
+    for _ in range(5):
+        obs, _, te, tr, _ = env.step(act(obs, start))
+        start = te | tr
+    n = 0
+    t0 = time.perf_counter()
+    while True:
+        for _ in range(4):
+            obs, _, te, tr, _ = env.step(act(obs, start))
+            start = te | tr
+        n += 4
+        dt = time.perf_counter() - t0
+        if dt >= seconds:
+            return n * env.num_envs / dt
+
+
+def peak_memory_mib(make: Callable[[], Any], n_steps: int = 20) -> float:
+    """Peak traced memory [MiB] of building ``make()``, resetting it and stepping it ``n_steps`` times."""
+    gc.collect()
+    tracemalloc.start()
+    env = make()
+    env.reset(seed=0)
+    act = _random_policy(env, 0)
+    start = np.ones(env.num_envs, dtype=bool)
+    obs = None
+    for _ in range(n_steps):
+        obs, *_ = env.step(act(obs, start))
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    env.close()
+    return peak / 2**20
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--steps", type=int, default=50_000, help="steps per measurement")
+    p.add_argument("--steps", type=int, default=50_000, help="scalar: steps per measurement")
     p.add_argument("--repeats", type=int, default=3, help="measurements per env (the best is kept)")
+    p.add_argument("--vector", action="store_true", help="measure the batched envs instead of the scalar ones")
+    p.add_argument(
+        "--n-envs", type=int, nargs="+", default=[1, 64, 1024, 16384], metavar="N", help="--vector: batch sizes"
+    )
+    p.add_argument("--seconds", type=float, default=0.5, help="--vector: minimum time per measurement [s]")
+    p.add_argument(
+        "--sync-max-n",
+        type=int,
+        default=1024,
+        help="--vector: largest N for SyncVectorEnv over the scalar env (it builds N Python envs)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     import sosmc_gym  # noqa: F401  (registers the ids)
 
+    if args.vector:
+        return run_vector(args)
     envs = {"RTRobot-v0": gym.make("RTRobot-v0"), "Pendulum-v1": gym.make("Pendulum-v1")}
-    best = {name: 0.0 for name in envs}
+    best = dict.fromkeys(envs, 0.0)
     for _ in range(args.repeats):  # interleaved, so both see the same machine load
         for name, env in envs.items():
             best[name] = max(best[name], steps_per_second(env, args.steps))
@@ -50,3 +146,76 @@ def run(args: argparse.Namespace) -> int:
     Console().print(table)
     Console().print(f"ratio RTRobot-v0 / Pendulum-v1 = [bold]{ratio:.2f}[/bold] (goal >= 1.5)")
     return 0
+
+
+def run_vector(args: argparse.Namespace) -> int:
+    """The ``--vector`` table: env-steps per second of each batched setup at each N, with ratios."""
+    for n in args.n_envs:
+        if n < 1:
+            raise ValueError(f"--n-envs must be >= 1, got {n}")
+    if args.seconds <= 0:
+        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
+
+    def native(n: int) -> Any:
+        return gym.make_vec("RTRobot-v0", num_envs=n, vectorization_mode="vector_entry_point")
+
+    def cartpole(n: int) -> Any:
+        return gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+
+    def sync(n: int) -> Any:
+        return gym.make_vec("RTRobot-v0", num_envs=n, vectorization_mode="sync")
+
+    setups = [
+        ("RTRobot native, random", native, _random_policy),
+        ("RTRobot native + batched SOSMC", native, _sosmc_policy),
+        ("CartPole-v1 native, random", cartpole, _random_policy),
+        ("RTRobot SyncVectorEnv, random", sync, _random_policy),
+    ]
+    results: dict[tuple[str, int], float | None] = {}
+    for n in args.n_envs:
+        built = {}
+        for name, make, _ in setups:
+            if make is sync and n > args.sync_max_n:
+                continue
+            built[name] = make(n)
+        best = dict.fromkeys(built, 0.0)
+        for _ in range(args.repeats):  # interleaved, so all see the same machine load
+            for name, _, policy in setups:
+                if name in built:
+                    best[name] = max(best[name], vector_steps_per_second(built[name], policy, args.seconds))
+        for name, *_ in setups:
+            results[(name, n)] = best.get(name)
+        for env in built.values():
+            env.close()
+        del built
+        gc.collect()
+
+    table = Table(title="Batched env speed: env-steps per second (one process, one core)")
+    table.add_column("setup")
+    for n in args.n_envs:
+        table.add_column(f"N={n}", justify="right")
+    for name, *_ in setups:
+        table.add_row(name, *(_fmt(results[(name, n)]) for n in args.n_envs))
+    ours = "RTRobot native, random"
+    for other in ("CartPole-v1 native, random", "RTRobot SyncVectorEnv, random"):
+        cells = []
+        for n in args.n_envs:
+            a, b = results[(ours, n)], results[(other, n)]
+            cells.append(f"{a / b:.2f}" if a and b else "-")
+        table.add_row(f"ratio native / {other.split(',')[0]}", *cells)
+    console = Console()
+    console.print(table)
+    n_max = max(args.n_envs)
+    mem = peak_memory_mib(lambda: native(n_max))
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    console.print(
+        f"peak traced memory of the native env at N={n_max} (build, reset, 20 steps): [bold]{mem:.1f} MiB[/bold]"
+        f" (goal < 1024 MiB); process max RSS {rss:.0f} MiB"
+    )
+    return 0
+
+
+def _fmt(v: float | None) -> str:
+    if v is None:
+        return "-"
+    return f"{v / 1e6:.2f} M" if v >= 1e6 else f"{v / 1e3:.0f} k"
