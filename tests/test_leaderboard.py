@@ -222,6 +222,8 @@ def test_table_csv_and_markdown(small_run, tmp_path):
     assert sorted(p.name for p in paths) == sorted(RESULT_FILES)
     md = (tmp_path / "leaderboard.md").read_text()
     assert "| rank | policy | score | diverged | nominal | rnd |" in md
+    assert "## Policy errors (counted as diverged)" in md
+    assert "RuntimeError: boom" in md
     assert json.loads((tmp_path / "leaderboard.json").read_text()) == json.loads(json.dumps(rep))
 
 

@@ -279,6 +279,17 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(lines)
 
 
+def policy_errors(report: dict[str, Any]) -> list[tuple[str, str, list[str]]]:
+    """Runs whose policy raised: ``(label, error, [scenarios])``, one entry per distinct error."""
+    out: dict[tuple[str, str], list[str]] = {}
+    for p in report["policies"]:
+        for entry in p["scenarios"].values():
+            for r in entry["runs"]:
+                if r.get("error"):
+                    out.setdefault((p["label"], r["error"]), []).append(r["scenario"])
+    return [(label, err, runs) for (label, err), runs in out.items()]
+
+
 def _alpha_cell(entry: dict[str, Any]) -> str:
     """The initial-estimate scale of a suite entry (of its draws for a randomized set)."""
     if "alpha" in entry:
@@ -318,6 +329,10 @@ def render_markdown(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
                   [[e["name"], e["description"], _alpha_cell(e),
                     ", ".join(str(s) for s in prov["seeds"].get(e["name"], []))] for e in report["suite"]]),
     ]  # fmt: skip
+    failures = policy_errors(report)
+    if failures:
+        out += ["", "## Policy errors (counted as diverged)", ""]
+        out += [f"- {label} on {', '.join(runs)}: {err}" for label, err, runs in failures]
     if report["skipped"]:
         out += ["", "## Skipped", ""] + [f"- {s['label']}: {s['reason']}" for s in report["skipped"]]
     if plots:
@@ -439,6 +454,7 @@ __all__ = [
     "git_commit",
     "has_result",
     "machine_info",
+    "policy_errors",
     "provenance",
     "render_csv",
     "render_markdown",
