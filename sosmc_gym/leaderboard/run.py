@@ -94,7 +94,7 @@ def run_episode(spec: PolicySpec, scenario: Scenario, group: str, keep_series: b
     except Exception as exc:  # a broken policy is a result, not a crash
         msg = f"{type(exc).__name__}: {exc}"
         last = traceback.extract_tb(exc.__traceback__)[-1:]
-        where = f" ({last[0].filename}:{last[0].lineno})" if last else ""
+        where = f" ({os.path.basename(last[0].filename)}:{last[0].lineno})" if last else ""
         return Episode(spec.label, scenario.name, group, _failed_metrics(f"policy error: {msg}"), msg + where,
                        time.perf_counter() - t0)  # fmt: skip
     series = None
