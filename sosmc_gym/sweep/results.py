@@ -129,7 +129,8 @@ def plot_metric(records: Sequence[dict[str, Any]], summaries: dict[str, dict[str
     if key == "score":
         ax.axhline(1.0, color="k", lw=0.8, ls="--", label="SOSMC gamma=100")
     ax.set_xticks(range(len(groups)), groups, rotation=20, ha="right", fontsize=8)
-    ax.set_ylabel(label)
+    ax.set_ylabel(key, fontsize=8)
+    ax.set_title(label, fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     path.parent.mkdir(parents=True, exist_ok=True)
