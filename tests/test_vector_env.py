@@ -301,3 +301,21 @@ def test_sb3_adapter_smoke_training() -> None:
     assert model.num_timesteps >= 512
     action, _ = model.predict(venv.reset(), deterministic=True)
     assert action.shape == (8, 2)
+
+
+def test_gamma_sweep_in_one_batch() -> None:
+    """Per-row gains (set_row_params): one batch of a gamma/alpha sweep equals the separate runs."""
+    gammas = np.array([0.0, 1.0, 10.0, 100.0])
+    alphas = np.array([1.0, 0.8, 1.0, 1.2])
+    ctrl = AdaptiveSOSMC().set_row_params(gamma=gammas, alpha=alphas)
+    env = RTRobotVectorEnv(num_envs=4, n_revolutions=1.0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(env.n_steps):
+        obs, _, _, _, info = env.step(ctrl.act(obs))
+    for i, (g, a) in enumerate(zip(gammas, alphas, strict=True)):
+        ref = sosmc_gym.evaluate(AdaptiveSOSMC(gamma=g, alpha=a), n_revolutions=1.0)
+        assert info["rms_r"][i] == pytest.approx(ref.rms_r, rel=1e-12)
+        assert info["rms_phi"][i] == pytest.approx(ref.rms_phi, rel=1e-12)
+    with pytest.raises(ValueError, match="4 rows, the batch has 3"):
+        ctrl.reset()
+        ctrl.act(obs[:3])

@@ -22,6 +22,10 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+#: The clock of every measurement: CPU time of this process, so that the figures are per core
+#: and do not depend on what else runs on the machine (everything timed here is single-threaded).
+_clock = time.process_time
+
 
 def steps_per_second(env: gym.Env, n_steps: int, seed: int = 0) -> float:
     """Steps per second of ``env`` driven by random actions (resets included, not timed apart)."""
@@ -32,12 +36,12 @@ def steps_per_second(env: gym.Env, n_steps: int, seed: int = 0) -> float:
         _, _, te, tr, _ = env.step(actions[i % 256])
         if te or tr:
             env.reset()
-    t0 = time.perf_counter()
+    t0 = _clock()
     for i in range(n_steps):
         _, _, te, tr, _ = env.step(actions[i % 256])
         if te or tr:
             env.reset()
-    return n_steps / (time.perf_counter() - t0)
+    return n_steps / (_clock() - t0)
 
 
 # ---------------------------------------------------------------------------
@@ -82,13 +86,13 @@ def vector_steps_per_second(env: Any, policy: Callable[[Any, int], Policy], seco
         obs, _, te, tr, _ = env.step(act(obs, start))
         start = te | tr
     n = 0
-    t0 = time.perf_counter()
+    t0 = _clock()
     while True:
         for _ in range(4):
             obs, _, te, tr, _ = env.step(act(obs, start))
             start = te | tr
         n += 4
-        dt = time.perf_counter() - t0
+        dt = _clock() - t0
         if dt >= seconds:
             return n * env.num_envs / dt
 
@@ -137,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
         for name, env in envs.items():
             best[name] = max(best[name], steps_per_second(env, args.steps))
     ratio = best["RTRobot-v0"] / best["Pendulum-v1"]
-    table = Table(title="Scalar env speed (random actions, gym.make wrappers included)")
+    table = Table(title="Scalar env speed (random actions, gym.make wrappers included; per CPU second)")
     table.add_column("env")
     table.add_column("steps/s", justify="right")
     table.add_column("us/step", justify="right")
@@ -190,7 +194,7 @@ def run_vector(args: argparse.Namespace) -> int:
         del built
         gc.collect()
 
-    table = Table(title="Batched env speed: env-steps per second (one process, one core)")
+    table = Table(title="Batched env speed: env-steps per CPU second (one process, one core)")
     table.add_column("setup")
     for n in args.n_envs:
         table.add_column(f"N={n}", justify="right")

@@ -48,6 +48,7 @@ class ReferenceController:
     name: ClassVar[str] = "reference"
     _kernel: ClassVar[Kernel]
     _modified: bool = False
+    _gain_rows: np.ndarray | None = None  # per-row gains of set_row_params(), shape (N, N_GAINS)
 
     def __init__(
         self,
@@ -83,6 +84,31 @@ class ReferenceController:
         """The controller's settings, for result provenance."""
         return {"controller": self.name, "gamma": self.gamma, "alpha": self.alpha, "Ts": self.Ts}
 
+    def set_row_params(self, gamma: Any = None, alpha: Any = None) -> ReferenceController:
+        """Give each row of a batch its own ``gamma`` and/or ``alpha`` (one batch runs a whole sweep).
+
+        Parameters
+        ----------
+        gamma, alpha : float or array_like, shape (N,), optional
+            Per-row adaptation gain scale [SI] and initial-estimate scale [1]; a scalar (or
+            None: the controller's own value) is broadcast. The batch size is then fixed to N.
+
+        Returns
+        -------
+        ReferenceController
+            ``self``, for chaining.
+        """
+        g = np.atleast_1d(np.asarray(self.gamma if gamma is None else gamma, dtype=np.float64))
+        a = np.atleast_1d(np.asarray(self.alpha if alpha is None else alpha, dtype=np.float64))
+        if g.ndim != 1 or a.ndim != 1 or (g.size != a.size and 1 not in (g.size, a.size)):
+            raise SosmcError(f"gamma and alpha must be scalars or 1-D arrays of one length, got {g.shape}, {a.shape}")
+        g, a = np.broadcast_arrays(g, a)
+        self._gain_rows = np.stack(
+            [self.gains.as_array(float(gi), float(ai), self._modified, self.theta_hat0) for gi, ai in zip(g, a)]
+        )
+        self._n = None
+        return self
+
     # -- episode state ---------------------------------------------------
     def reset(self) -> None:
         """Start a new episode: the states are initialized at the next call."""
@@ -92,7 +118,12 @@ class ReferenceController:
         if self._n != n:
             self._n = n
             self._state = np.zeros((n, N_CTRL_STATE))
-            self._gains = np.repeat(self._gain_row[None, :], n, axis=0)
+            if self._gain_rows is None:
+                self._gains = np.repeat(self._gain_row[None, :], n, axis=0)
+            elif self._gain_rows.shape[0] == n:
+                self._gains = self._gain_rows.copy()
+            else:
+                raise SosmcError(f"set_row_params() gave {self._gain_rows.shape[0]} rows, the batch has {n}")
             self._diag = np.zeros((n, N_DIAG))
             self._fresh = np.ones(n, dtype=np.bool_)
             self._u = np.zeros((n, 2))
