@@ -316,6 +316,6 @@ def test_gamma_sweep_in_one_batch() -> None:
         ref = sosmc_gym.evaluate(AdaptiveSOSMC(gamma=g, alpha=a), n_revolutions=1.0)
         assert info["rms_r"][i] == pytest.approx(ref.rms_r, rel=1e-12)
         assert info["rms_phi"][i] == pytest.approx(ref.rms_phi, rel=1e-12)
+    ctrl.reset()
     with pytest.raises(ValueError, match="4 rows, the batch has 3"):
-        ctrl.reset()
         ctrl.act(obs[:3])

@@ -103,9 +103,9 @@ class ReferenceController:
         if g.ndim != 1 or a.ndim != 1 or (g.size != a.size and 1 not in (g.size, a.size)):
             raise SosmcError(f"gamma and alpha must be scalars or 1-D arrays of one length, got {g.shape}, {a.shape}")
         g, a = np.broadcast_arrays(g, a)
-        self._gain_rows = np.stack(
-            [self.gains.as_array(float(gi), float(ai), self._modified, self.theta_hat0) for gi, ai in zip(g, a)]
-        )
+        pairs = zip(g.tolist(), a.tolist(), strict=True)
+        rows = [self.gains.as_array(gi, ai, self._modified, self.theta_hat0) for gi, ai in pairs]
+        self._gain_rows = np.stack(rows)
         self._n = None
         return self
 
