@@ -188,7 +188,7 @@ def build_callbacks(args: argparse.Namespace, out: Path, metadata: dict[str, Any
                 self.logger.record(f"benchmark/{label}/diverged", float(r["diverged"]))
             self.logger.record("benchmark/score_vs_sosmc", ev["score"] if math.isfinite(ev["score"]) else 1e9)
             self.history.append({"timesteps": int(self.num_timesteps), **ev})
-            if ev["score"] < self.best:
+            if ev["score"] < self.best or not (out / "best.zip").exists():
                 self.best = ev["score"]
                 self.model.save(str(out / "best.zip"))
                 meta = {**metadata, "timesteps": int(self.num_timesteps), "evaluation": ev,
@@ -256,8 +256,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu", help="torch device")
 
 
-def run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
-    """Train one agent as configured by ``args``; returns 0."""
+def run(args: argparse.Namespace, argv: list[str] | None = None, prog: str = "python -m baselines.train") -> int:
+    """Train one agent as configured by ``args``; returns 0.
+
+    ``argv`` and ``prog`` are recorded in the metadata as the command that produced the model.
+    """
     import stable_baselines3 as sb3
     import torch
     from stable_baselines3.common.noise import NormalActionNoise
@@ -300,7 +303,7 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
     noise_std = model_kw.pop("action_noise_std", None)
     if noise_std is not None:
         model_kw["action_noise"] = NormalActionNoise(np.zeros(2), noise_std * np.ones(2))
-    command = "python -m baselines.train " + " ".join(shlex.quote(a) for a in (argv if argv is not None
+    command = prog + " " + " ".join(shlex.quote(a) for a in (argv if argv is not None
                                                                               else sys.argv[1:]))
     metadata: dict[str, Any] = {
         "metadata_version": 1,

@@ -2,7 +2,8 @@ r"""Iterative learning control (ILC) on top of adaptive SOSMC: the classical yar
 
 The benchmark episode is deterministic and starts from the same state every time, so a
 feedforward command ``u_ff[k]`` (one value per sample ``k = 0 .. n-1`` of the episode) can be
-learned over repeated trials ``j`` from the recorded tracking errors, with SOSMC in the loop:
+learned over repeated trials ``j`` from the recorded tracking errors, with SOSMC in the loop
+(by default without adaptation, gamma = 0: see :class:`ILCPolicy`'s Notes):
 
 .. math::
 
@@ -16,7 +17,7 @@ closed loop around ``u_ff = 0`` on the training plant. Each trial then applies
 
 .. math::
 
-    u_{ff}^{j+1} = Q\big(u_{ff}^j + \beta\, (G^T G + \lambda I)^{-1} G^T e^j\big),
+    u_{ff}^{j+1} = Q\big(u_{ff}^j - \beta\, (G^T G + \lambda I)^{-1} G^T e^j\big),
     \qquad \lambda = \rho\, \overline{\operatorname{diag}(G^T G)}
 
 For the linearized loop without ``Q`` the error evolves as ``e^{j+1} = (I - \beta G (G^T G +
@@ -67,7 +68,7 @@ class ILCTrial:
         The benchmark metric of the trial [m] (None if diverged or shorter than the horizon).
     diverged : bool
     error_norm : float
-        RMS of the measured error vector ``e`` over the whole trial [m].
+        RMS of the measured error vector ``e`` over the learned samples (after ``skip``) [m].
     rms_du : tuple of float
         RMS of the feedforward change made after this trial [N, N m].
     """
@@ -117,7 +118,8 @@ class ILCPolicy:
     Parameters
     ----------
     gamma : float
-        Adaptation gain of the SOSMC in the loop [SI].
+        Adaptation gain of the SOSMC in the loop [SI]. The default 0 keeps the feedback fixed
+        from trial to trial (see Notes).
     alpha : float
         Initial-estimate scale of the SOSMC [1] (settable as ``base_alpha`` for scenarios).
     learning_gain : float
@@ -131,6 +133,21 @@ class ILCPolicy:
     id_rtol : float
         Integrator tolerance of the identification rollouts (tighter than the env's, so that
         the differences are not integration noise) [1].
+    skip : int
+        Samples at the start whose errors are not learned (weight 0 in the update): the start-up
+        transient from ``q_dot(0) = 0``, which only a feedforward far beyond the actuator limit
+        could remove [samples].
+
+    Notes
+    -----
+    ILC assumes that a trial's error responds (nearly) linearly to the feedforward. With the
+    adaptation on, it does not: ``theta_hat`` integrates ``Y_s^T s_dot``, so a feedforward that
+    changes ``s_dot`` changes the adaptation, which partly undoes it. Measured on the nominal
+    benchmark, the first-order prediction ``G du`` misses the true error change by 8 % (du of
+    0.01 N) to 45 % (du of 10 N) with gamma = 100, against 0.002 % to 0.02 % with gamma = 0; with
+    gamma = 100 the learning stalls near rms 8e-6 / 3.5e-5 m after 8 trials, while with gamma = 0
+    it converges geometrically (factor ``1 - learning_gain`` per trial) to about 1e-8 m. Hence the
+    default: ILC feedforward on top of the non-adaptive SOSMC, the classical ILC set-up.
 
     Attributes
     ----------
@@ -146,13 +163,14 @@ class ILCPolicy:
 
     def __init__(
         self,
-        gamma: float = 100.0,
+        gamma: float = 0.0,
         alpha: float = 1.0,
-        learning_gain: float = 0.8,
-        rho: float = 1e-4,
+        learning_gain: float = 0.9,
+        rho: float = 1e-3,
         q_cutoff: float | None = 20.0,
         delta: tuple[float, float] = (2.0, 2.0),
         id_rtol: float = 1e-8,
+        skip: int = 25,
     ) -> None:
         check_positive("learning_gain", learning_gain, "1")
         if learning_gain > 1:
@@ -161,6 +179,9 @@ class ILCPolicy:
         for j, d in enumerate(delta):
             check_positive(f"delta[{j}]", d, "N" if j == 0 else "N m")
         check_positive("id_rtol", id_rtol, "1")
+        if int(skip) != skip or skip < 0:
+            raise SosmcError(f"skip must be an integer >= 0 [samples], got {skip!r}")
+        self.skip = int(skip)
         self.gamma = float(gamma)
         self.learning_gain = float(learning_gain)
         self.rho = float(rho)
@@ -194,7 +215,7 @@ class ILCPolicy:
     def params(self) -> dict[str, Any]:
         """Settings, for result provenance."""
         return {"controller": "ilc", "gamma": self.gamma, "alpha": self.base_alpha,
-                "learning_gain": self.learning_gain, "rho": self.rho, "q_cutoff": self.q_cutoff,
+                "learning_gain": self.learning_gain, "rho": self.rho, "q_cutoff": self.q_cutoff, "skip": self.skip,
                 "n_trials": max(0, len(self.history) - 1)}
 
     # -- acting --------------------------------------------------------------
@@ -321,9 +342,11 @@ class ILCPolicy:
         base = E[0].reshape(-1)
         G = (E[1:].reshape(2 * n, -1) - base[None, :]).T / np.tile(np.asarray(self.delta), n)[None, :]
         self.G = G
-        GtG = G.T @ G
-        lam = self.rho * float(np.mean(np.diag(GtG)))
-        self._L = self.learning_gain * np.linalg.solve(GtG + lam * np.eye(2 * n), G.T)
+        w = np.ones(2 * n)
+        w[: 2 * min(self.skip, n)] = 0.0  # the start-up transient is not learned
+        GtWG = G.T @ (w[:, None] * G)
+        lam = self.rho * float(np.mean(np.diag(GtWG)))
+        self._L = self.learning_gain * np.linalg.solve(GtWG + lam * np.eye(2 * n), G.T * w[None, :])  # u_ff -= L e
         return G
 
     def update(self, observations: np.ndarray, Ts: float) -> np.ndarray:
@@ -335,7 +358,7 @@ class ILCPolicy:
             raise SosmcError(f"a trial must cover the whole table: {n + 1} observations expected, "
                              f"got {len(observations)}")
         e = trial_errors(observations).reshape(-1)
-        new = q_filter(self.u_ff + (self._L @ e).reshape(n, 2), self.q_cutoff, Ts)
+        new = q_filter(self.u_ff - (self._L @ e).reshape(n, 2), self.q_cutoff, Ts)
         du = new - self.u_ff
         self.u_ff = new
         return du
@@ -381,7 +404,7 @@ class ILCPolicy:
             res, observations = self.run_trial(env, seed=seed)
             if res.diverged:
                 raise SosmcError(f"ILC trial {j} diverged ({res.reason}); lower learning_gain or raise rho")
-            e = trial_errors(observations)
+            e = trial_errors(observations)[self.skip:]
             rms_du = (0.0, 0.0)
             if j < n_trials:
                 du = self.update(observations, base.Ts)
@@ -399,7 +422,7 @@ class ILCPolicy:
         """Save the settings and the feedforward to an ``.npz`` file (``G`` is not stored)."""
         np.savez(path, u_ff=self.u_ff, gamma=self.gamma, alpha=self.base_alpha, learning_gain=self.learning_gain,
                  rho=self.rho, q_cutoff=np.nan if self.q_cutoff is None else self.q_cutoff,
-                 delta=np.asarray(self.delta), id_rtol=self.id_rtol)
+                 delta=np.asarray(self.delta), id_rtol=self.id_rtol, skip=self.skip)
 
     @classmethod
     def load(cls, path: str) -> ILCPolicy:
@@ -408,7 +431,7 @@ class ILCPolicy:
             qc = float(z["q_cutoff"])
             pol = cls(gamma=float(z["gamma"]), alpha=float(z["alpha"]), learning_gain=float(z["learning_gain"]),
                       rho=float(z["rho"]), q_cutoff=None if np.isnan(qc) else qc,
-                      delta=tuple(float(v) for v in z["delta"]), id_rtol=float(z["id_rtol"]))
+                      delta=tuple(float(v) for v in z["delta"]), id_rtol=float(z["id_rtol"]), skip=int(z["skip"]))
             pol.u_ff = np.array(z["u_ff"])
         pol.frozen = True
         return pol

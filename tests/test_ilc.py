@@ -1,0 +1,122 @@
+"""ILC yardstick: the update reduces the error over trials, the lifted model is right, frozen policy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sosmc_gym import AdaptiveSOSMC, RTRobotEnv, evaluate
+from sosmc_gym.ilc import ILCPolicy, q_filter, trial_errors
+
+SMALL = {"n_revolutions": 0.5}  # 100 samples: a small case that still has the start-up transient
+
+
+@pytest.fixture(scope="module")
+def learned() -> ILCPolicy:
+    pol = ILCPolicy(learning_gain=0.5, q_cutoff=None, skip=10)
+    pol.learn(RTRobotEnv(**SMALL), n_trials=6)
+    return pol
+
+
+def test_trial_zero_is_plain_sosmc(learned):
+    ref = evaluate(AdaptiveSOSMC(gamma=0.0), **SMALL)
+    ref_obs_err = ref.series["err"]
+    assert learned.history[0].trial == 0
+    # trial 0 ran without feedforward: its measured error equals the controller's own run
+    env = RTRobotEnv(**SMALL)
+    p0 = ILCPolicy()
+    p0.u_ff = np.zeros((env.n_steps, 2))
+    _, obs = p0.run_trial(env)
+    np.testing.assert_allclose(trial_errors(obs)[:, 0], ref_obs_err[1:, 0], rtol=1e-5, atol=1e-12)
+
+
+def test_error_decreases_over_trials_geometrically(learned):
+    norms = np.array([t.error_norm for t in learned.history])
+    assert np.all(np.diff(norms) < 0), norms
+    # linear theory: each trial multiplies the error by at most about 1 - learning_gain = 0.5
+    assert np.all(norms[1:] / norms[:-1] < 0.7), norms
+    assert norms[-1] < 0.1 * norms[0]
+
+
+def test_lifted_model_predicts_the_error_change():
+    env = RTRobotEnv(**SMALL)
+    pol = ILCPolicy()
+    pol.u_ff = np.zeros((env.n_steps, 2))
+    G = pol.identify(env)
+    n = env.n_steps
+    assert G.shape == (2 * n, 2 * n)
+    # causality: an input at sample m cannot change the errors at samples <= m (rows < 2 m),
+    # and it does change the error at sample m + 1 (row block m)
+    for m in (3, 20, 40):
+        assert np.all(G[: 2 * m, 2 * m : 2 * m + 2] == 0.0)
+        assert np.all(np.abs(np.diag(G[2 * m : 2 * m + 2, 2 * m : 2 * m + 2])) > 0)
+    rng = np.random.default_rng(1)
+    du = q_filter(rng.normal(0.0, 1.0, (n, 2)), 5.0, env.Ts)
+    E = pol.rollout_batch(env, np.stack([np.zeros((n, 2)), du]), rtol=1e-9).reshape(2, -1)
+    pred = G @ du.reshape(-1)
+    assert np.linalg.norm(E[1] - E[0] - pred) < 1e-3 * np.linalg.norm(pred)
+
+
+def test_frozen_policy_reproduces_the_last_trial(learned):
+    res = evaluate(learned, **SMALL)
+    assert learned.frozen
+    last = learned.history[-1]
+    assert res.series["err"].shape[0] == 101
+    e = res.series["err"][1 + learned.skip :]
+    assert np.sqrt(np.mean(e**2)) == pytest.approx(last.error_norm, rel=1e-3)
+    # longer episodes: past the end of the table only SOSMC acts, without error
+    assert not evaluate(learned, n_revolutions=1.0).diverged
+
+
+def test_nominal_benchmark_beats_sosmc_by_orders_of_magnitude():
+    pol = ILCPolicy()
+    hist = pol.learn(n_trials=4)
+    ref = evaluate(AdaptiveSOSMC(gamma=100.0))
+    res = evaluate(pol)
+    assert res.rms_r == pytest.approx(hist[-1].rms_r, rel=1e-9)
+    assert res.rms_r < 0.05 * ref.rms_r
+    assert res.rms_phi < 0.05 * ref.rms_phi
+
+
+def test_save_load_round_trip(learned, tmp_path):
+    path = tmp_path / "ilc.npz"
+    learned.save(str(path))
+    pol = ILCPolicy.load(str(path))
+    np.testing.assert_array_equal(pol.u_ff, learned.u_ff)
+    assert pol.params()["learning_gain"] == learned.learning_gain
+    a = evaluate(pol, **SMALL)
+    b = evaluate(learned, **SMALL)
+    np.testing.assert_array_equal(a.series["u"], b.series["u"])
+
+
+def test_base_alpha_changes_the_feedback_only(learned):
+    pol = ILCPolicy(q_cutoff=None)
+    pol.u_ff = learned.u_ff.copy()
+    pol.base_alpha = 0.8
+    assert pol.base_alpha == 0.8
+    np.testing.assert_array_equal(pol.u_ff, learned.u_ff)
+
+
+def test_q_filter_is_zero_phase_low_pass():
+    Ts = 0.01
+    t = np.arange(400) * Ts
+    slow = np.sin(2 * np.pi * 1.0 * t)
+    fast = np.sin(2 * np.pi * 40.0 * t)
+    y = q_filter(np.stack([slow + fast, slow], axis=1), 10.0, Ts)
+    inner = slice(50, 350)
+    np.testing.assert_allclose(y[inner, 0], slow[inner], atol=0.02)  # fast part removed, no delay
+    np.testing.assert_allclose(y[inner, 1], slow[inner], atol=0.01)
+    assert q_filter(slow[:, None], None, Ts) is not None
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="learning_gain"):
+        ILCPolicy(learning_gain=1.5)
+    with pytest.raises(ValueError, match="rho"):
+        ILCPolicy(rho=0.0)
+    with pytest.raises(ValueError, match="q_cutoff"):
+        q_filter(np.zeros((10, 2)), 60.0, 0.01)
+    with pytest.raises(ValueError, match="identify"):
+        ILCPolicy().update(np.zeros((401, 14)), 0.01)
+    with pytest.raises(ValueError, match="n_trials"):
+        ILCPolicy().learn(n_trials=-1)
