@@ -39,16 +39,22 @@ _MAX_FACTOR = 5.0
 
 @njit(error_model="numpy", inline="always")
 def _step_factor_accept(err: float) -> float:
-    if err == 0.0:
+    if err <= 0.0058:  # 0.9 * 0.0058**(-1/3) = 5.0097 > _MAX_FACTOR: the cap decides (also err == 0)
         return _MAX_FACTOR
     return min(_MAX_FACTOR, max(_MIN_FACTOR, _SAFETY * err ** (-1.0 / 3.0)))
 
 
 @njit(error_model="numpy", inline="always")
 def _step_factor_reject(err: float) -> float:
-    if err != err:  # NaN: non-finite stage values
+    if err != err or err >= 92.0:  # NaN (non-finite stages), or 0.9 * 92**(-1/3) = 0.1993 < _MIN_FACTOR
         return _MIN_FACTOR
     return max(_MIN_FACTOR, _SAFETY * err ** (-1.0 / 3.0))
+
+
+@njit(error_model="numpy", inline="always")
+def _step_factor(err: float) -> float:
+    """Step-size factor after a trial with error norm ``err`` (accepted iff ``err <= 1``)."""
+    return _step_factor_accept(err) if err <= 1.0 else _step_factor_reject(err)
 
 
 @njit(error_model="numpy", inline="always")
@@ -148,14 +154,17 @@ def _bs3_trial(
 @njit(error_model="numpy", inline="always")
 def _control(err: float, h_try: float, h: float, last: bool, Ts: float) -> tuple[bool, float]:
     """Accept/reject a trial step and propose the next step size (the proposal carries over samples)."""
-    if err <= 1.0:
-        fac = _step_factor_accept(err)
-        if not last:
-            return True, h_try * fac
+    accepted = err <= 1.0
+    return accepted, _next_h(accepted, _step_factor(err), h_try, h, last, Ts)
+
+
+@njit(error_model="numpy", inline="always")
+def _next_h(accepted: bool, fac: float, h_try: float, h: float, last: bool, Ts: float) -> float:
+    if accepted and last:
         # a step shortened to land on the sample keeps the longer proposal
         h_new = h_try * fac if h_try >= h else max(h, h_try * fac)
-        return True, min(h_new, Ts)
-    return False, h_try * _step_factor_reject(err)
+        return min(h_new, Ts)
+    return h_try * fac
 
 
 @njit(error_model="numpy")
@@ -335,6 +344,10 @@ def bs32_zoh_rows(
     oERR = np.uint64(_FERR * L)
     oHT = np.uint64(_FHT * L)
     oLAST = np.uint64(_FLAST * L)
+    oFAC = np.uint64(_FFAC * L)
+    oEV = np.uint64(_FEV * L)
+    oNE = np.uint64(_FNE * L)
+    oIT = np.uint64(_FIT * L)
     h_min = 1e-10 * Ts
     t_land = Ts * (1.0 - 1e-12)
     max_it = float(MAX_STEPS_PER_SAMPLE)
@@ -376,35 +389,49 @@ def bs32_zoh_rows(
             S[oERR + v] = r[12]
             S[oHT + v] = h_try
             S[oLAST + v] = 1.0 if last else 0.0
-        for ln in range(L):  # per lane: the step-size control (pow does not vectorize), hand-over
+        for ln in range(L):  # per lane: the step-size factor (pow does not vectorize)
+            S[_FFAC * L + ln] = _step_factor(S[_FERR * L + ln])
+        n_ev = 0
+        for ln in range(n_lanes):  # vectorized: accept or reject, next step size, events
+            v = np.uint64(ln)
+            accepted = S[oERR + v] <= 1.0
+            last = S[oLAST + v] != 0.0
+            h_try = S[oHT + v]
+            h_new = _next_h(accepted, S[oFAC + v], h_try, S[oH + v], last, Ts)
+            S[oX0 + v] = S[oY0 + v] if accepted else S[oX0 + v]
+            S[oX1 + v] = S[oY1 + v] if accepted else S[oX1 + v]
+            S[oX2 + v] = S[oY2 + v] if accepted else S[oX2 + v]
+            S[oX3 + v] = S[oY3 + v] if accepted else S[oX3 + v]
+            S[oX4 + v] = S[oY4 + v] if accepted else S[oX4 + v]
+            S[oX5 + v] = S[oY5 + v] if accepted else S[oX5 + v]
+            S[oK0 + v] = S[oD0 + v] if accepted else S[oK0 + v]
+            S[oK1 + v] = S[oD1 + v] if accepted else S[oK1 + v]
+            S[oK2 + v] = S[oD2 + v] if accepted else S[oK2 + v]
+            S[oK3 + v] = S[oD3 + v] if accepted else S[oK3 + v]
+            S[oK4 + v] = S[oD4 + v] if accepted else S[oK4 + v]
+            S[oK5 + v] = S[oD5 + v] if accepted else S[oK5 + v]
+            tl = S[oT + v]
+            S[oT + v] = tl + h_try if accepted else tl
+            S[oH + v] = h_new
+            S[oNE + v] += 3.0
+            it = S[oIT + v] + 1.0
+            S[oIT + v] = it
+            finished = accepted and last
+            failed = (not accepted and h_new < h_min) or it >= max_it
+            S[oEV + v] = 1.0 if finished else (2.0 if failed else 0.0)
+            n_ev += 1 if (finished or failed) else 0
+        if n_ev == 0:
+            continue
+        for ln in range(L):  # hand finished robots back, take the next ones
             i = lrow[ln]
-            if i < 0:
-                continue
-            h_try = S[_FHT * L + ln]
-            last = S[_FLAST * L + ln] != 0.0
-            accepted, h_new = _control(S[_FERR * L + ln], h_try, S[_FH * L + ln], last, Ts)
-            S[_FH * L + ln] = h_new
-            S[_FNE * L + ln] += 3.0
-            S[_FIT * L + ln] += 1.0
-            state = 0  # 0: go on, 1: landed on the sample, 2: failed
-            if accepted:
-                for j in range(6):
-                    S[(_FX + j) * L + ln] = S[(_FY + j) * L + ln]
-                    S[(_FK + j) * L + ln] = S[(_FD + j) * L + ln]
-                S[_FT * L + ln] += h_try
-                if last:
-                    state = 1
-            elif h_new < h_min:
-                state = 2
-            if state == 0 and S[_FIT * L + ln] >= max_it:
-                state = 2
-            if state == 0:
+            ev = S[_FEV * L + ln]
+            if i < 0 or ev == 0.0:
                 continue
             for j in range(6):
                 X[i, j] = S[(_FX + j) * L + ln]
             n_evals[i] = int(S[_FNE * L + ln])
-            if state == 1:
-                h[i] = h_new
+            if ev == 1.0:
+                h[i] = S[_FH * L + ln]
                 ok[i] = True
             else:
                 h[i] = Ts / 8.0
@@ -419,8 +446,8 @@ def bs32_zoh_rows(
 
 # fields of the lane buffer of bs32_zoh_rows
 _FX, _FK, _FU, _FC, _FT, _FH, _FNE, _FIT = 0, 6, 12, 14, 22, 23, 24, 25  # state of the lane's robot
-_FY, _FD, _FERR, _FHT, _FLAST = 26, 32, 38, 39, 40  # result of the lane's trial step
-_NF = 41
+_FY, _FD, _FERR, _FHT, _FLAST, _FFAC, _FEV = 26, 32, 38, 39, 40, 41, 42  # the lane's trial step
+_NF = 43
 
 
 @njit(error_model="numpy")
