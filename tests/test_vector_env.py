@@ -319,3 +319,41 @@ def test_gamma_sweep_in_one_batch() -> None:
     ctrl.reset()
     with pytest.raises(ValueError, match="4 rows, the batch has 3"):
         ctrl.act(obs[:3])
+
+
+def test_lane_integrator_is_bitwise_the_scalar_one() -> None:
+    """bs32_zoh_rows (SIMD lanes) == bs32_zoh_into row by row, bit for bit, failures included."""
+    from sosmc_gym.dynamics import rhs_coefficients
+    from sosmc_gym.integrate import bs32_zoh_into, bs32_zoh_rows
+
+    rng = np.random.default_rng(5)
+    n = 203  # not a multiple of the lane count
+    P = np.array([PLANTS[i % len(PLANTS)].as_array() for i in range(n)])
+    X0 = np.zeros((n, 6))
+    X0[:, 0] = 0.75 + rng.normal(0.0, 0.1, n)
+    X0[:, 2:] = rng.normal(0.0, 1.0, (n, 4)) * [0.1, 1.0, 50.0, 50.0]
+    X0[7] = np.nan  # fails at once
+    X0[12, 3] = 1e200  # overflows: non-finite stages, the step size collapses (a plant with motors)
+    U = rng.uniform(-1.0, 1.0, (n, 2)) * [250.0, 1000.0]
+    h0 = rng.uniform(1e-5, 2e-2, n)
+    Cf = np.empty((n, 8))
+    for i in range(n):
+        rhs_coefficients(P[i], Cf[i])
+    Xa, ha = X0.copy(), h0.copy()
+    nea, oka = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)
+    work = np.empty((7, 8))
+    for i in range(n):
+        ha[i], nea[i], oka[i] = bs32_zoh_into(Xa[i], U[i], P[i], 0.01, 5e-5, 1e-8, h0[i], work)
+    Xb, hb = X0.copy(), h0.copy()
+    neb, okb = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)
+    rows = rng.permutation(n)[: n - 3]  # a subset, in any order
+    bs32_zoh_rows(rows, Xb, U, Cf, 0.01, 5e-5, 1e-8, hb, neb, okb)
+    np.testing.assert_array_equal(Xb[rows], Xa[rows])
+    np.testing.assert_array_equal(hb[rows], ha[rows])
+    np.testing.assert_array_equal(neb[rows], nea[rows])
+    np.testing.assert_array_equal(okb[rows], oka[rows])
+    rest = np.setdiff1d(np.arange(n), rows)
+    np.testing.assert_array_equal(Xb[rest], X0[rest])  # rows not asked for are untouched
+    assert not oka[7]
+    assert not oka[12]
+    assert oka.sum() >= n - 2
