@@ -146,3 +146,9 @@ def test_ray_submit_gives_concurrent_futures(ray_runtime):
 def test_ray_task_exception_keeps_its_type(ray_runtime):
     with make_backend("ray") as rb, pytest.raises(ValueError, match="not defined for negative"):
         rb.map(math.factorial, [2, -3])
+
+
+def test_ray_backend_without_ray_says_how_to_install(monkeypatch):
+    monkeypatch.setitem(__import__("sys").modules, "ray", None)
+    with pytest.raises(ImportError, match=r"pip install 'sosmc-gym\[ray\]'"):
+        make_backend("ray")
