@@ -81,6 +81,16 @@ class ILCTrial:
     rms_du: tuple[float, float] = field(default=(0.0, 0.0))
 
 
+class _SOSMCWithEstimate(AdaptiveSOSMC):
+    """Adaptive SOSMC started from an explicit estimate ``theta_hat(0)`` instead of ``alpha * nominal``."""
+
+    def __init__(self, theta_hat0: tuple[float, float, float], gamma: float, alpha: float = 1.0, **kwargs: Any) -> None:
+        super().__init__(gamma=gamma, alpha=alpha, **kwargs)
+        self.theta_hat0 = tuple(float(v) for v in theta_hat0)
+        self._gain_row = self.gains.as_array(self.gamma, self.alpha, self.modified, theta_hat0=self.theta_hat0)
+        self.reset()
+
+
 def q_filter(x: np.ndarray, cutoff: float | None, Ts: float, order: int = 2) -> np.ndarray:
     """Zero-phase Butterworth low-pass of each column of ``x`` (the ILC's Q-filter).
 
@@ -121,7 +131,14 @@ class ILCPolicy:
         Adaptation gain of the SOSMC in the loop [SI]. The default 0 keeps the feedback fixed
         from trial to trial (see Notes).
     alpha : float
-        Initial-estimate scale of the SOSMC [1] (settable as ``base_alpha`` for scenarios).
+        Initial-estimate scale ``theta_hat(0) = alpha * [15, 5, 25/3]`` [1] of the warm-start run
+        (or, without warm start, of the SOSMC in the trials); settable as ``base_alpha``.
+    warm_start_gamma : float
+        If > 0, :meth:`learn` first runs one episode of adaptive SOSMC with this gain from
+        ``alpha``, and the trials' SOSMC then starts from (and, with ``gamma = 0``, keeps) the
+        estimate ``theta_hat`` reached at its end: the adaptation identifies the model, ILC learns
+        what remains. 0 uses ``alpha * nominal`` directly (non-adaptive SOSMC is unstable for
+        ``alpha`` below about 0.5) [SI].
     learning_gain : float
         ``beta`` in (0, 1]: the fraction of the (regularized) inverse step taken per trial [1].
     rho : float
@@ -165,6 +182,7 @@ class ILCPolicy:
         self,
         gamma: float = 0.0,
         alpha: float = 1.0,
+        warm_start_gamma: float = 100.0,
         learning_gain: float = 0.9,
         rho: float = 1e-3,
         q_cutoff: float | None = 20.0,
@@ -183,12 +201,18 @@ class ILCPolicy:
             raise SosmcError(f"skip must be an integer >= 0 [samples], got {skip!r}")
         self.skip = int(skip)
         self.gamma = float(gamma)
+        if not warm_start_gamma >= 0:
+            raise SosmcError(f"warm_start_gamma must be >= 0, got {warm_start_gamma!r}")
+        self.warm_start_gamma = float(warm_start_gamma)
+        self.alpha = float(alpha)
+        #: estimate the trials' SOSMC starts from (learned by the warm start), or None: alpha * nominal
+        self.theta_hat0: tuple[float, float, float] | None = None
         self.learning_gain = float(learning_gain)
         self.rho = float(rho)
         self.q_cutoff = None if q_cutoff is None else float(q_cutoff)
         self.delta = (float(delta[0]), float(delta[1]))
         self.id_rtol = float(id_rtol)
-        self.controller = AdaptiveSOSMC(gamma=self.gamma, alpha=alpha)
+        self.controller = self._new_controller()
         self.u_ff = np.zeros((0, 2))
         self.G: np.ndarray | None = None
         self._L: np.ndarray | None = None
@@ -197,16 +221,26 @@ class ILCPolicy:
         self._k = 0
 
     # -- configuration ---------------------------------------------------
+    def _new_controller(self, Ts: float = 0.01, u_max: tuple[float, float] | None = None) -> AdaptiveSOSMC:
+        kw: dict[str, Any] = {"Ts": Ts} if u_max is None else {"Ts": Ts, "u_max": u_max}
+        if self.theta_hat0 is None:
+            return AdaptiveSOSMC(gamma=self.gamma, alpha=self.alpha, **kw)
+        return _SOSMCWithEstimate(self.theta_hat0, gamma=self.gamma, alpha=self.alpha, **kw)
+
     @property
     def base_alpha(self) -> float:
-        """Initial-estimate scale of the SOSMC in the loop [1]; settable (the feedforward is kept)."""
-        return self.controller.alpha
+        """Initial-estimate scale ``alpha`` [1]; settable (the feedforward is kept).
+
+        It sets the starting estimate of the next :meth:`learn`'s warm start; the SOSMC of a
+        policy that has learned its estimate (``theta_hat0`` not None) keeps that estimate.
+        """
+        return self.alpha
 
     @base_alpha.setter
     def base_alpha(self, alpha: float) -> None:
-        from .wrappers import with_alpha
-
-        self.controller = with_alpha(self.controller, alpha)
+        check_positive("alpha", alpha, "1")
+        self.alpha = float(alpha)
+        self.controller = self._new_controller(self.controller.Ts, self.controller.u_max)
 
     def bind_env(self, env: Any) -> None:
         """Copy ``Ts`` and ``u_max`` of the env to the SOSMC."""
@@ -215,6 +249,8 @@ class ILCPolicy:
     def params(self) -> dict[str, Any]:
         """Settings, for result provenance."""
         return {"controller": "ilc", "gamma": self.gamma, "alpha": self.base_alpha,
+                "warm_start_gamma": self.warm_start_gamma,
+                "theta_hat0": None if self.theta_hat0 is None else list(self.theta_hat0),
                 "learning_gain": self.learning_gain, "rho": self.rho, "q_cutoff": self.q_cutoff, "skip": self.skip,
                 "n_trials": max(0, len(self.history) - 1)}
 
@@ -303,8 +339,7 @@ class ILCPolicy:
         observe_into(x0, ref[0], noise[0], quant, obs[0], err[0])
         obs[:] = obs[0]
         u_max = np.asarray(rt.u_max)
-        ctrl = AdaptiveSOSMC(gamma=self.gamma, alpha=self.base_alpha, gains=self.controller.gains,
-                             Ts=rt.Ts, u_max=rt.u_max)
+        ctrl = self._new_controller(rt.Ts, rt.u_max)
         E = np.full((N, n, 2), np.nan)
         alive = np.ones(N, dtype=bool)
         for m in range(n):
@@ -320,6 +355,20 @@ class ILCPolicy:
             if not alive.any():
                 break
         return E
+
+    def _warm_start(self, env: Any, seed: int | None) -> tuple[float, float, float]:
+        """One episode of adaptive SOSMC (``warm_start_gamma``, from ``alpha``): its final ``theta_hat``."""
+        base = env.unwrapped
+        ctrl = AdaptiveSOSMC(gamma=self.warm_start_gamma, alpha=self.alpha, Ts=base.Ts, u_max=base.u_max)
+        obs, _ = env.reset(seed=seed)
+        while True:
+            action, _ = ctrl.predict(obs)
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+        if terminated:
+            raise SosmcError(f"the warm-start SOSMC run diverged ({base.result().reason})")
+        return tuple(float(v) for v in ctrl.theta_hat)  # type: ignore[return-value]
 
     def identify(self, env: Any) -> np.ndarray:
         """Identify the lifted model ``G = d e / d u_ff`` around the current feedforward.
@@ -383,7 +432,8 @@ class ILCPolicy:
         Returns
         -------
         list of ILCTrial
-            Trial 0 is SOSMC alone; trial ``n_trials`` runs the frozen feedforward.
+            Trial 0 is SOSMC alone (after the warm start, if any); trial ``n_trials`` runs the
+            frozen feedforward.
         """
         from .env import RTRobotEnv
 
@@ -399,6 +449,11 @@ class ILCPolicy:
         self.u_ff = np.zeros((base.n_steps, 2))
         self.frozen = False
         self.history = []
+        self.theta_hat0 = None
+        self.controller = self._new_controller(base.Ts, base.u_max)
+        if self.warm_start_gamma > 0:
+            self.theta_hat0 = self._warm_start(env, seed)
+            self.controller = self._new_controller(base.Ts, base.u_max)
         self.identify(env)
         for j in range(int(n_trials) + 1):
             res, observations = self.run_trial(env, seed=seed)
@@ -422,7 +477,9 @@ class ILCPolicy:
         """Save the settings and the feedforward to an ``.npz`` file (``G`` is not stored)."""
         np.savez(path, u_ff=self.u_ff, gamma=self.gamma, alpha=self.base_alpha, learning_gain=self.learning_gain,
                  rho=self.rho, q_cutoff=np.nan if self.q_cutoff is None else self.q_cutoff,
-                 delta=np.asarray(self.delta), id_rtol=self.id_rtol, skip=self.skip)
+                 delta=np.asarray(self.delta), id_rtol=self.id_rtol, skip=self.skip,
+                 warm_start_gamma=self.warm_start_gamma,
+                 theta_hat0=np.full(3, np.nan) if self.theta_hat0 is None else np.asarray(self.theta_hat0))
 
     @classmethod
     def load(cls, path: str) -> ILCPolicy:
@@ -431,7 +488,11 @@ class ILCPolicy:
             qc = float(z["q_cutoff"])
             pol = cls(gamma=float(z["gamma"]), alpha=float(z["alpha"]), learning_gain=float(z["learning_gain"]),
                       rho=float(z["rho"]), q_cutoff=None if np.isnan(qc) else qc,
-                      delta=tuple(float(v) for v in z["delta"]), id_rtol=float(z["id_rtol"]), skip=int(z["skip"]))
+                      delta=tuple(float(v) for v in z["delta"]), id_rtol=float(z["id_rtol"]), skip=int(z["skip"]),
+                      warm_start_gamma=float(z["warm_start_gamma"]))
+            th = np.asarray(z["theta_hat0"], dtype=np.float64)
+            pol.theta_hat0 = None if np.any(np.isnan(th)) else (float(th[0]), float(th[1]), float(th[2]))
+            pol.controller = pol._new_controller()
             pol.u_ff = np.array(z["u_ff"])
         pol.frozen = True
         return pol

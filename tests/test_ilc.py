@@ -22,9 +22,9 @@ def test_trial_zero_is_plain_sosmc(learned):
     ref = evaluate(AdaptiveSOSMC(gamma=0.0), **SMALL)
     ref_obs_err = ref.series["err"]
     assert learned.history[0].trial == 0
-    # trial 0 ran without feedforward: its measured error equals the controller's own run
+    # without warm start and feedforward a trial is the non-adaptive SOSMC's own run
     env = RTRobotEnv(**SMALL)
-    p0 = ILCPolicy()
+    p0 = ILCPolicy(warm_start_gamma=0.0)
     p0.u_ff = np.zeros((env.n_steps, 2))
     _, obs = p0.run_trial(env)
     np.testing.assert_allclose(trial_errors(obs)[:, 0], ref_obs_err[1:, 0], rtol=1e-5, atol=1e-12)
@@ -68,6 +68,7 @@ def test_frozen_policy_reproduces_the_last_trial(learned):
     assert not evaluate(learned, n_revolutions=1.0).diverged
 
 
+@pytest.mark.slow
 def test_nominal_benchmark_beats_sosmc_by_orders_of_magnitude():
     pol = ILCPolicy()
     hist = pol.learn(n_trials=4)
@@ -84,17 +85,36 @@ def test_save_load_round_trip(learned, tmp_path):
     pol = ILCPolicy.load(str(path))
     np.testing.assert_array_equal(pol.u_ff, learned.u_ff)
     assert pol.params()["learning_gain"] == learned.learning_gain
+    assert pol.theta_hat0 == learned.theta_hat0
     a = evaluate(pol, **SMALL)
     b = evaluate(learned, **SMALL)
     np.testing.assert_array_equal(a.series["u"], b.series["u"])
 
 
-def test_base_alpha_changes_the_feedback_only(learned):
+def test_warm_start_estimate_and_base_alpha(learned):
+    # the warm start (adaptive SOSMC, gamma = 100, one episode) moved the estimate off alpha * nominal
+    assert learned.theta_hat0 is not None
+    ref = AdaptiveSOSMC(gamma=100.0)
+    evaluate(ref, **SMALL)
+    np.testing.assert_allclose(learned.theta_hat0, ref.theta_hat, rtol=1e-12)
     pol = ILCPolicy(q_cutoff=None)
     pol.u_ff = learned.u_ff.copy()
     pol.base_alpha = 0.8
     assert pol.base_alpha == 0.8
+    assert pol.controller.alpha == 0.8
     np.testing.assert_array_equal(pol.u_ff, learned.u_ff)
+
+
+def test_learning_from_a_small_initial_estimate():
+    # non-adaptive SOSMC alone diverges at alpha = 0.4; the warm start makes ILC usable there
+    kw = {"n_revolutions": 0.75}
+    assert evaluate(AdaptiveSOSMC(gamma=0.0, alpha=0.4), **kw).diverged
+    pol = ILCPolicy(alpha=0.4, learning_gain=0.5, q_cutoff=None, skip=10)
+    hist = pol.learn(RTRobotEnv(**kw), n_trials=3)
+    assert not any(t.diverged for t in hist)
+    assert hist[-1].error_norm < 0.3 * hist[0].error_norm
+    with pytest.raises(ValueError, match="identification rollout diverged"):
+        ILCPolicy(alpha=0.4, warm_start_gamma=0.0).learn(RTRobotEnv(**kw), n_trials=1)
 
 
 def test_q_filter_is_zero_phase_low_pass():
