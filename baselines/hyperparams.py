@@ -6,6 +6,8 @@ or ``"direct"`` (the agent commands ``u`` itself, observation scaled by
 
 - ``n_envs``: parallel environments (on-policy algorithms use several);
 - ``env``: RTRobotEnv keyword arguments used *for training only* (reward shaping);
+- ``divergence_penalty`` (optional): on divergence, charge ``reward_clip`` for every remaining
+  step (:class:`baselines.train.DivergencePenalty`), so that diverging early never pays;
 - ``model``: keyword arguments of the SB3 algorithm's constructor; ``policy_kwargs`` holds
   ``net_arch`` (an MLP) and, where relevant, ``log_std_init``; activation names are strings
   resolved to ``torch.nn`` classes at build time (no torch import here).
@@ -41,6 +43,7 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("ppo", "direct"): {
         "n_envs": 8,
         "env": TRAIN_ENV,
+        "divergence_penalty": True,
         "model": {
             "n_steps": 400,
             "batch_size": 400,
@@ -51,7 +54,8 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
             "clip_range": 0.2,
             "ent_coef": 0.0,
             "max_grad_norm": 0.5,
-            "policy_kwargs": {"net_arch": [128, 128], "log_std_init": -2.0, "activation_fn": "tanh"},
+            # actions are u / u_max with u_max = (250 N, 1000 N m): exp(-4) = 0.018 is 4.6 N, 18 N m
+            "policy_kwargs": {"net_arch": [128, 128], "log_std_init": -4.0, "activation_fn": "tanh"},
         },
     },
     ("sac", "residual"): {
@@ -73,6 +77,7 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("sac", "direct"): {
         "n_envs": 1,
         "env": TRAIN_ENV,
+        "divergence_penalty": True,
         "model": {
             "learning_rate": 3e-4,
             "buffer_size": 200_000,
@@ -83,7 +88,7 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
             "train_freq": 1,
             "gradient_steps": 1,
             "ent_coef": "auto",
-            "policy_kwargs": {"net_arch": [128, 128], "log_std_init": -2.0},
+            "policy_kwargs": {"net_arch": [128, 128], "log_std_init": -4.0},
         },
     },
     ("td3", "residual"): {
@@ -105,6 +110,7 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("td3", "direct"): {
         "n_envs": 1,
         "env": TRAIN_ENV,
+        "divergence_penalty": True,
         "model": {
             "learning_rate": 1e-3,
             "buffer_size": 200_000,

@@ -73,7 +73,32 @@ def wrappers_spec(residual: str, scale: tuple[float, float], gamma: float) -> di
     return {"residual": {"base": residual, "base_kwargs": kw, "scale": [float(scale[0]), float(scale[1])]}}
 
 
-def make_env_fn(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize: bool, seed: int) -> Any:
+class DivergencePenalty:
+    """Training-only reward fix for early termination: on divergence, charge the clipped worst
+    per-step cost for every remaining step, so that diverging early never pays off.
+
+    (With a negative per-step reward and termination at divergence, an agent could otherwise
+    raise its return by diverging quickly.) Built lazily as a ``gymnasium.Wrapper`` subclass.
+    """
+
+    def __new__(cls, env: Any, per_step: float) -> Any:
+        import gymnasium as gym
+
+        class _Penalty(gym.Wrapper):
+            def step(self, action: Any) -> Any:
+                obs, reward, terminated, truncated, info = self.env.step(action)
+                if terminated:
+                    rt = self.env.unwrapped
+                    remaining = max(0, rt.n_steps - int(info.get("k", rt.n_steps)))
+                    reward = float(reward) - per_step * remaining
+                    info = {**info, "reward/divergence_penalty": -per_step * remaining}
+                return obs, reward, terminated, truncated, info
+
+        return _Penalty(env)
+
+
+def make_env_fn(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize: bool, seed: int,
+                divergence_penalty: bool = False) -> Any:
     """A thunk building one training env (picklable for SubprocVecEnv)."""
 
     def _thunk() -> Any:
@@ -90,6 +115,8 @@ def make_env_fn(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize:
             if wrappers.get("residual") is None:
                 ranges["alpha"] = None
             env = DomainRandomization(env, **ranges)
+        if divergence_penalty:
+            env = DivergencePenalty(env, per_step=float(kw.get("reward_clip") or 100.0))
         env.reset(seed=seed)
         return env
 
@@ -290,7 +317,8 @@ def run(args: argparse.Namespace, argv: list[str] | None = None, prog: str = "py
     env_kwargs = dict(hp["env"])
     n_envs = hp["n_envs"]
     variants = [dict(DR_ENV_VARIANTS[i % len(DR_ENV_VARIANTS)]) if args.randomize else {} for i in range(n_envs)]
-    fns = [make_env_fn(wrappers, {**env_kwargs, **variants[i]}, args.randomize, args.seed * 1000 + i)
+    fns = [make_env_fn(wrappers, {**env_kwargs, **variants[i]}, args.randomize, args.seed * 1000 + i,
+                       divergence_penalty=bool(hp.get("divergence_penalty", False)))
            for i in range(n_envs)]
     venv = VecMonitor(SubprocVecEnv(fns) if args.vec == "subproc" and n_envs > 1 else DummyVecEnv(fns))
     venv.seed(args.seed)

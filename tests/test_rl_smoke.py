@@ -168,3 +168,17 @@ def test_tiny_domain_randomized_training(tmp_path):
     meta = json.loads((tmp_path / "run" / "best.json").read_text())
     assert "alpha_0.5" in meta["evaluation"]
     assert meta["randomize"]["ranges"]["alpha"] == [0.4, 2.2]
+
+
+def test_divergence_penalty_charges_the_remaining_steps():
+    env = bt.DivergencePenalty(RTRobotEnv(reward_clip=20.0), per_step=20.0)
+    env.reset(seed=0)
+    k = 0
+    while True:
+        _, reward, terminated, truncated, info = env.step(np.array([1.0, 1.0], dtype=np.float32))
+        k += 1
+        if terminated or truncated:
+            break
+    assert terminated  # full force and torque throw the robot off the path
+    assert info["reward/divergence_penalty"] == pytest.approx(-20.0 * (400 - k))
+    assert reward == pytest.approx(info["reward/tracking"] + info["reward/control"] - 20.0 * (400 - k))
