@@ -362,6 +362,11 @@ def step_single(
     return status[0], c_r, c_phi, tracking, control, n_evals[0], values
 
 
+# Columns of vector_step's ``out``.
+OUT_REWARD, OUT_VALUES, OUT_T, OUT_TERMINATED, OUT_TRUNCATED = 0, 5, 13, 14, 15
+N_OUT = 16
+
+
 @njit
 def _info_values(i: int, X: np.ndarray, U: np.ndarray, ref_table: np.ndarray, kk: int, values: np.ndarray) -> None:
     values[0] = ref_table[kk, 0]
@@ -493,8 +498,8 @@ def vector_step(
     k1: int,
     win: np.ndarray,
     ep_evals: np.ndarray,
-    terms: np.ndarray,
-    values: np.ndarray,
+    n_steps: int,
+    out: np.ndarray,
 ) -> None:
     """One step of the batched environment: :func:`step_single`'s work for ``N`` rows.
 
@@ -521,10 +526,12 @@ def vector_step(
         Running sums of ``e_r^2``, ``e_phi^2`` over the metric window [m^2]; updated.
     ep_evals : ndarray of int64, shape (N,)
         Right-hand-side evaluations of the episode so far; updated.
-    terms : ndarray, shape (N, 4)
-        Receives ``c_r, c_phi, tracking, control`` (zeros for reset rows).
-    values : ndarray, shape (N, 8)
-        Receives ``[q_d, qbar, u, f]`` at the new sample, as :func:`step_single`.
+    n_steps : int
+        Horizon: a row truncates when its sample index reaches it.
+    out : ndarray, shape (N, 16)
+        Receives, per row (the ``OUT_*`` columns): the reward, the info's reward terms
+        ``-c_r, -c_phi, -tracking, -control`` (zeros for reset rows), ``[q_d, qbar, u, f]`` at the
+        new sample (as :func:`step_single`), ``t`` [s], and ``terminated``, ``truncated`` as 0/1.
     """
     n = X.shape[0]
     Cf = np.empty((n, N_COEFFS))
@@ -536,8 +543,10 @@ def vector_step(
         if autoreset[i]:
             _reset_row(i, X, h, U, ref_table, k, noise, quant, Ts, obs, err, n_evals, status)
             _start_episode_stats(i, err, k0, win, ep_evals)
-            for j in range(4):
-                terms[i, j] = 0.0
+            for j in range(5):
+                out[i, OUT_REWARD + j] = 0.0
+            out[i, OUT_TERMINATED] = 0.0
+            out[i, OUT_TRUNCATED] = 0.0
         else:
             a2[i] = limit_action_into(actions[i], u_max, U[i])
             rhs_coefficients(P[i], Cf[i])
@@ -554,8 +563,13 @@ def vector_step(
                 win[i, 0] += err[i, 0] * err[i, 0]
                 win[i, 1] += err[i, 1] * err[i, 1]
             c_r, c_phi, tracking, control = reward_terms(err[i], a2[i], inv_l2, reward_clip, control_cost_weight)
-            terms[i, 0] = c_r
-            terms[i, 1] = c_phi
-            terms[i, 2] = tracking
-            terms[i, 3] = control
-        _info_values(i, X, U, ref_table, k[i], values[i])
+            out[i, OUT_REWARD] = -tracking - control
+            out[i, OUT_REWARD + 1] = -c_r
+            out[i, OUT_REWARD + 2] = -c_phi
+            out[i, OUT_REWARD + 3] = -tracking
+            out[i, OUT_REWARD + 4] = -control
+            terminated = status[i] != STATUS_OK
+            out[i, OUT_TERMINATED] = 1.0 if terminated else 0.0
+            out[i, OUT_TRUNCATED] = 1.0 if (not terminated and kk >= n_steps) else 0.0
+        _info_values(i, X, U, ref_table, k[i], out[i, OUT_VALUES : OUT_VALUES + 8])
+        out[i, OUT_T] = k[i] * Ts

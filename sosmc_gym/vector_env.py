@@ -27,7 +27,20 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .controllers.base import DEFAULT_U_MAX
-from .core import N_OBS, STATUS_OK, STATUS_REASONS, observe_rows, vector_reset, vector_step
+from .core import (
+    N_OBS,
+    N_OUT,
+    OUT_REWARD,
+    OUT_T,
+    OUT_TERMINATED,
+    OUT_TRUNCATED,
+    OUT_VALUES,
+    STATUS_OK,
+    STATUS_REASONS,
+    observe_rows,
+    vector_reset,
+    vector_step,
+)
 from .dynamics import N_STATE
 from .env import RTRobotEnv
 from .errors import SosmcError
@@ -281,7 +294,7 @@ class RTRobotVectorEnv(VectorEnv):
             )  # fmt: skip
         self._autoreset[mask] = False
         self._needs_reset = False
-        info = self._step_info(mask, np.zeros(n, dtype=np.bool_), None, None)
+        info = self._step_info(mask, np.zeros(n, dtype=np.bool_), None)
         return self._obs.copy(), info
 
     def _draw_noise(self, rows: np.ndarray) -> None:
@@ -313,20 +326,18 @@ class RTRobotVectorEnv(VectorEnv):
         resetting = self._autoreset
         if self._has_noise:
             self._draw_noise(np.ones(n, dtype=np.bool_))
-        terms = np.empty((n, 4))
-        values = np.empty((n, 8))
+        out = np.empty((n, N_OUT))
         vector_step(
             a, self._u_max, resetting, self._X, self._h, self._U, self._P, self._ref_table, self._k,
             self._noise, self._quant, self.Ts, self.rtol, self.atol, self._obs, self._err, self._nev,
             self._status, self._inv_l2, self._reward_clip, self.control_cost_weight, self._k0, self._k1,
-            self._win, self._ep_evals, terms, values,
+            self._win, self._ep_evals, self.n_steps, out,
         )  # fmt: skip
-        stepped = ~resetting
-        terminated = (self._status != STATUS_OK) & stepped
-        truncated = (~terminated) & stepped & (self._k >= self.n_steps)
-        reward = -terms[:, 2] - terms[:, 3]
+        terminated = out[:, OUT_TERMINATED] != 0.0
+        truncated = out[:, OUT_TRUNCATED] != 0.0
+        reward = out[:, OUT_REWARD].copy()
         done = terminated | truncated
-        info = self._step_info(resetting, done, terms, values)
+        info = self._step_info(resetting, done, out)
         obs = self._obs.copy()
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             info["final_obs"] = np.full(n, None, dtype=object)
@@ -341,7 +352,7 @@ class RTRobotVectorEnv(VectorEnv):
                 self._obs, self._err, self._nev, self._status, self._k0, self._win, self._ep_evals,
             )  # fmt: skip
             obs[done] = self._obs[done]
-            reset_info = self._step_info(done, np.zeros(n, dtype=np.bool_), None, None)
+            reset_info = self._step_info(done, np.zeros(n, dtype=np.bool_), None)
             for key in STEP_INFO_KEYS:
                 info[key][done] = reset_info[key][done]
             for key in REWARD_INFO_KEYS:
@@ -369,37 +380,42 @@ class RTRobotVectorEnv(VectorEnv):
             raise SosmcError(f"actions must be finite; rows {bad[:10].tolist()} are not (e.g. {a[bad[0]].tolist()})")
         return a
 
-    def _step_info(
-        self, reset_rows: np.ndarray, done: np.ndarray, terms: np.ndarray | None, values: np.ndarray | None
-    ) -> dict[str, Any]:
-        """The vector info: the scalar env's step info per row, reset info on ``reset_rows``."""
+    def _step_info(self, reset_rows: np.ndarray, done: np.ndarray, out: np.ndarray | None) -> dict[str, Any]:
+        """The vector info: the scalar env's step info per row, reset info on ``reset_rows``.
+
+        ``out`` is :func:`~sosmc_gym.core.vector_step`'s output (None after :meth:`reset`, where
+        only the reset rows carry info).
+        """
         n = self.num_envs
-        k = self._k.copy()
-        every = np.ones(n, dtype=np.bool_)
-        if values is None:  # after reset(): only the reset rows carry info
-            values = np.empty((n, 8))
-            q_d = self._ref_table[k, 0:2]
-            values[:, 0:2] = q_d
-            values[:, 2:4] = q_d - self._X[:, 0:2]
-            values[:, 4:6] = self._U
-            values[:, 6:8] = self._X[:, 4:6]
+        if out is None:
+            out = np.zeros((n, N_OUT))
+            q_d = self._ref_table[self._k, 0:2]
+            out[:, OUT_VALUES : OUT_VALUES + 2] = q_d
+            out[:, OUT_VALUES + 2 : OUT_VALUES + 4] = q_d - self._X[:, 0:2]
+            out[:, OUT_VALUES + 4 : OUT_VALUES + 6] = self._U
+            out[:, OUT_VALUES + 6 : OUT_VALUES + 8] = self._X[:, 4:6]
+            out[:, OUT_T] = self._k * self.Ts
             every = reset_rows.copy()
+            stepped = None
+        else:
+            every = np.ones(n, dtype=np.bool_)
+            stepped = ~reset_rows
+        v = OUT_VALUES
         info: dict[str, Any] = {
-            "t": k * self.Ts,
-            "k": k,
-            "q_d": values[:, 0:2],
-            "qbar": values[:, 2:4],
-            "u": values[:, 4:6],
-            "f": values[:, 6:8],
+            "t": out[:, OUT_T],
+            "k": self._k.copy(),
+            "q_d": out[:, v : v + 2],
+            "qbar": out[:, v + 2 : v + 4],
+            "u": out[:, v + 4 : v + 6],
+            "f": out[:, v + 6 : v + 8],
             "n_rhs_evals": self._nev.copy(),
             "diverged": self._status != STATUS_OK,
         }
         for key in STEP_INFO_KEYS:
             info["_" + key] = every
-        if terms is not None:
-            stepped = ~reset_rows
+        if stepped is not None:
             for j, key in enumerate(REWARD_INFO_KEYS):
-                info[key] = -terms[:, j]
+                info[key] = out[:, OUT_REWARD + 1 + j]
                 info["_" + key] = stepped
         if done.any():
             self._end_info(info, done)
