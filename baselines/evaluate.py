@@ -30,6 +30,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--agents", nargs="*", default=None, help="agent names or paths (default: all shipped)")
     p.add_argument("--ilc", type=Path, default=Path("baselines/pretrained/ilc_sosmc.npz"), help="ILC policy file")
     p.add_argument("--scenarios", nargs="*", default=None, help="scenario names (default: the whole suite)")
+    p.add_argument("--ilc-relearn", action="store_true",
+                   help="also run ILC learned on each scenario's own task (10 trials, env seed + 1000), then frozen")
     p.add_argument("--json", type=Path, default=None, help="write the results here")
     args = p.parse_args(argv)
 
@@ -43,6 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     policies: list[tuple[str, Any]] = [("SOSMC gamma=100", None)]
     if args.ilc and args.ilc.exists():
         policies.append((f"ILC ({args.ilc.stem})", ILCPolicy.load(str(args.ilc))))
+    if args.ilc_relearn:
+        policies.append(("ILC (learned per scenario)", "relearn"))
     for a in (args.agents if args.agents is not None else list_shipped_agents()):
         agent = load_agent(a)
         policies.append((agent.name, agent))
@@ -53,6 +57,9 @@ def main(argv: list[str] | None = None) -> int:
         for label, pol in policies:
             if pol is None:
                 pol_ = AdaptiveSOSMC(gamma=100.0, alpha=sc.alpha)
+            elif isinstance(pol, str):  # "relearn"
+                pol_ = ILCPolicy(alpha=sc.alpha)
+                pol_.learn(env=sc.make_env(), seed=sc.seed + 1000)
             else:
                 pol_ = pol
                 if getattr(pol, "base_alpha", None) is not None:
