@@ -22,6 +22,9 @@ from typing import Any
 
 #: RTRobotEnv settings for training (the evaluation always uses the plain benchmark env).
 TRAIN_ENV: dict[str, Any] = {"reward_length_scale": 1e-4, "reward_clip": 20.0}
+#: A direct agent starts far from the path (errors of cm before it learns anything): a 1 mm length
+#: scale and a cap of 100 per step keep the reward informative up to 1 cm of error.
+TRAIN_ENV_DIRECT: dict[str, Any] = {"reward_length_scale": 1e-3, "reward_clip": 100.0}
 
 HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("ppo", "residual"): {
@@ -42,7 +45,7 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     },
     ("ppo", "direct"): {
         "n_envs": 8,
-        "env": TRAIN_ENV,
+        "env": TRAIN_ENV_DIRECT,
         "divergence_penalty": True,
         "model": {
             "n_steps": 400,
@@ -76,7 +79,7 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     },
     ("sac", "direct"): {
         "n_envs": 1,
-        "env": TRAIN_ENV,
+        "env": TRAIN_ENV_DIRECT,
         "divergence_penalty": True,
         "model": {
             "learning_rate": 3e-4,
@@ -109,7 +112,7 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     },
     ("td3", "direct"): {
         "n_envs": 1,
-        "env": TRAIN_ENV,
+        "env": TRAIN_ENV_DIRECT,
         "divergence_penalty": True,
         "model": {
             "learning_rate": 1e-3,
