@@ -188,7 +188,15 @@ def _fixed(entry: Any) -> tuple[Any, ...]:
 
 
 def _um(v: float | None) -> str:
-    return "-" if v is None else f"{v * 1e6:.1f}"
+    """An RMS [m] in micrometres: 1 decimal from 1 um, 2 significant digits below."""
+    if v is None:
+        return "-"
+    um = v * 1e6
+    if um >= 1000:
+        return f"{um:.0f}"
+    if um >= 1:
+        return f"{um:.1f}"
+    return f"{um:.2g}"
 
 
 def entry_cell(entry: dict[str, Any]) -> str:

@@ -177,7 +177,12 @@ def ilc_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
             raise SosmcError("ILCPolicy has no learn() method")
     except Exception as exc:  # any failure means: skip it and say why
         return [], [{"label": "ILC", "reason": f"could not build the ILC policy: {type(exc).__name__}: {exc}"}]
-    return [PolicySpec("ILC", "ilc", "sosmc_gym.ilc")], []
+    try:
+        n_trials = inspect.signature(ILCPolicy.learn).parameters["n_trials"].default
+    except (KeyError, TypeError, ValueError):
+        n_trials = None
+    label = "ILC" if not isinstance(n_trials, int) else f"ILC ({n_trials} trials per scenario)"
+    return [PolicySpec(label, "ilc", "sosmc_gym.ilc")], []
 
 
 def _single_thread_torch() -> None:
