@@ -304,34 +304,36 @@ def reward_terms(
 @njit
 def step_single(
     a: np.ndarray,
-    u_max: np.ndarray,
-    X: np.ndarray,
-    h: np.ndarray,
-    U: np.ndarray,
+    cfg: np.ndarray,
+    fbuf: np.ndarray,
+    ibuf: np.ndarray,
     P: np.ndarray,
     ref_table: np.ndarray,
-    k: np.ndarray,
-    noise: np.ndarray,
-    quant: np.ndarray,
-    Ts: float,
-    rtol: float,
-    atol: float,
     obs: np.ndarray,
-    err: np.ndarray,
-    n_evals: np.ndarray,
-    status: np.ndarray,
-    hist_x: np.ndarray,
-    hist_err: np.ndarray,
-    hist_u: np.ndarray,
-    inv_l2: float,
-    reward_clip: float,
-    control_cost_weight: float,
-) -> tuple[int, float, float, float, float, int, np.ndarray]:
+    hist: np.ndarray,
+) -> tuple[int, float, float, float, float, int]:
     """The scalar environment's step: limit the action, advance row 0 as :func:`step_batch` does, record.
 
     ``a`` (2,) is clipped to [-1, 1] and scaled by ``u_max`` into ``U[0]``
     (:func:`limit_action_into`); the new state, errors and command are written into row
-    ``k`` of the history arrays; the reward terms come from :func:`reward_terms`.
+    ``k`` of the history; the reward terms come from :func:`reward_terms`. The arrays of
+    :func:`step_batch` come packed (few arguments: numba's call overhead grows with them).
+
+    Parameters
+    ----------
+    a : ndarray, shape (2,)
+        Action.
+    cfg : ndarray, shape (10,)
+        ``u_max (2), Ts, rtol, atol, inv_l2, reward_clip, control_cost_weight, quantization (2)``.
+    fbuf : ndarray, shape (1, 23)
+        ``X (6) | h | U (2) | noise (4) | err (2)`` of :func:`step_batch`, and ``values (8)``, which
+        receives ``[q_d (2), qbar (2), u (2), f (2)]`` for ``info``.
+    ibuf : ndarray of int64, shape (1, 3)
+        ``k | n_evals | status``.
+    P, ref_table, obs
+        As in :func:`step_batch`.
+    hist : ndarray, shape (K + 1, 10)
+        History per sample: state (6), errors (2) and, in row ``k - 1``, the command of sample ``k - 1`` (2).
 
     Returns
     -------
@@ -341,12 +343,17 @@ def step_single(
         Reward terms (:func:`reward_terms`); the reward is ``-tracking - control``.
     n_rhs_evals : int
         Right-hand-side evaluations of this step.
-    values : ndarray, shape (8,)
-        A fresh array ``[q_d (2), qbar (2), u (2), f (2)]`` for ``info``.
     """
-    values = np.empty(8)
+    u_max = cfg[0:2]
+    Ts, rtol, atol = cfg[2], cfg[3], cfg[4]
+    inv_l2, reward_clip, control_cost_weight = cfg[5], cfg[6], cfg[7]
+    quant = cfg[8:10]
+    X, h, U, noise, err = fbuf[:, 0:6], fbuf[:, 6], fbuf[:, 7:9], fbuf[:, 9:13], fbuf[:, 13:15]
+    k, n_evals, status = ibuf[:, 0], ibuf[:, 1], ibuf[:, 2]
+    hist_x, hist_err, hist_u = hist[:, 0:6], hist[:, 6:8], hist[:, 8:10]
+    values = fbuf[0, 15:23]
     if not (np.isfinite(a[0]) and np.isfinite(a[1])):
-        return -1, 0.0, 0.0, 0.0, 0.0, 0, values
+        return -1, 0.0, 0.0, 0.0, 0.0, 0
     a2 = limit_action_into(a, u_max, U[0])
     work = np.empty((7, N_COEFFS))
     _step_row(0, X, h, U, P, ref_table, k, noise, quant, Ts, rtol, atol, obs, err, n_evals, status, work)
@@ -359,7 +366,7 @@ def step_single(
     hist_u[kk - 1, 1] = U[0, 1]
     c_r, c_phi, tracking, control = reward_terms(err[0], a2, inv_l2, reward_clip, control_cost_weight)
     _info_values(0, X, U, ref_table, kk, values)
-    return status[0], c_r, c_phi, tracking, control, n_evals[0], values
+    return status[0], c_r, c_phi, tracking, control, n_evals[0]
 
 
 # Columns of vector_step's ``out``.

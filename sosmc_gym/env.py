@@ -20,6 +20,10 @@ from .params import PlantParams
 from .trajectories import CartesianPath, make_trajectory
 
 
+#: Attributes of RTRobotEnv that are views of its packed kernel buffers.
+_VIEWS = ("_X", "_h", "_U", "_noise", "_err", "_k", "_nev", "_status", "_hist_x", "_hist_err", "_hist_u")
+
+
 class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
     r"""RT-robot tracking benchmark of "Second order sliding mode control with adaptation".
 
@@ -202,16 +206,15 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         self._quant = np.asarray(self.quantization)
         self._inv_l2 = 1.0 / self.reward_length_scale**2
         self._reward_clip = math.inf if self.reward_clip is None else self.reward_clip
-        # kernel buffers (batch of one)
-        self._X = np.zeros((1, N_STATE))
-        self._h = np.full(1, self.Ts / 8.0)
-        self._U = np.zeros((1, 2))
-        self._k = np.zeros(1, dtype=np.int64)
-        self._noise = np.zeros((1, 4))
+        # kernel buffers (batch of one), packed so that the compiled step takes few arguments
+        # (numba's call overhead grows with their number); _X, _h, ... are views (_bind_views)
+        self._fbuf = np.zeros((1, 23))  # X (6) | h | U (2) | noise (4) | err (2) | info values (8)
+        self._ibuf = np.zeros((1, 3), dtype=np.int64)  # k | n_rhs_evals | status
+        self._hist = np.zeros((1, 10))  # per sample: x (6) | err (2) | u (2, of the sample before)
         self._obs = np.zeros((1, N_OBS), dtype=np.float32)
-        self._err = np.zeros((1, 2))
-        self._nev = np.zeros(1, dtype=np.int64)
-        self._status = np.zeros(1, dtype=np.int64)
+        self._bind_views()
+        self._h[0] = self.Ts / 8.0
+        self._cfg = self._kernel_config()
         self._needs_reset = True
         self._done = False
         self._warned_done = False
@@ -257,9 +260,9 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         self._draw_noise()
         st = observe_into(self._X[0], ref0, self._noise[0], self._quant, self._obs[0], self._err[0])
         n = self.n_steps
-        self._hist_x = np.zeros((n + 1, N_STATE))
-        self._hist_err = np.zeros((n + 1, 2))
-        self._hist_u = np.zeros((n, 2))
+        self._hist = np.zeros((n + 1, 10))
+        self._bind_views()
+        self._cfg = self._kernel_config()
         self._hist_x[0] = x0
         self._hist_err[0] = self._err[0]
         self._n_rhs_total = 0
@@ -295,11 +298,10 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
             return self._obs[0].copy(), 0.0, self._status_code != STATUS_OK, self._status_code == STATUS_OK, {}
         if self._has_noise:
             self._draw_noise()
-        st, c_r, c_phi, tracking, control, nev, v = step_single(
-            a, self._u_max, self._X, self._h, self._U, self._P, self._ref_table, self._k, self._noise, self._quant,
-            self.Ts, self.rtol, self.atol, self._obs, self._err, self._nev, self._status,
-            self._hist_x, self._hist_err, self._hist_u, self._inv_l2, self._reward_clip, self.control_cost_weight,
-        )  # fmt: skip
+        st, c_r, c_phi, tracking, control, nev = step_single(
+            a, self._cfg, self._fbuf, self._ibuf, self._P, self._ref_table, self._obs, self._hist
+        )
+        v = self._fbuf[0, 15:23].copy()
         if st < 0:
             _check_action(a)  # raises, naming the offending values
         self._kk += 1
@@ -353,7 +355,27 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_renderer"] = None  # windows and surfaces do not pickle
+        for name in _VIEWS:  # views of the packed buffers, rebuilt by __setstate__
+            state.pop(name, None)
         return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
+
+    def _bind_views(self) -> None:
+        """Name the parts of the packed kernel buffers (see ``__init__``)."""
+        f, i, hist = self._fbuf, self._ibuf, self._hist
+        self._X, self._h, self._U, self._noise, self._err = f[:, 0:6], f[:, 6], f[:, 7:9], f[:, 9:13], f[:, 13:15]
+        self._k, self._nev, self._status = i[:, 0], i[:, 1], i[:, 2]
+        self._hist_x, self._hist_err, self._hist_u = hist[:, 0:6], hist[:, 6:8], hist[:-1, 8:10]
+
+    def _kernel_config(self) -> np.ndarray:
+        """The settings :func:`~sosmc_gym.core.step_single` reads, as one float64 array."""
+        return np.array([
+            *self.u_max, self.Ts, self.rtol, self.atol, self._inv_l2, self._reward_clip, self.control_cost_weight,
+            *self.quantization,
+        ])  # fmt: skip
 
     # ------------------------------------------------------------------
     def _info_step(self) -> dict[str, Any]:
@@ -372,13 +394,20 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         }
 
     def _info_end(self) -> dict[str, Any]:
-        res = self.result()
+        # the scalars of result(), without building its time series (this runs at every episode end)
+        k = int(self._k[0])
+        diverged = self._status_code != STATUS_OK
+        rms_r = rms_phi = None
+        if not diverged and k >= self.n_steps:
+            k0, k1 = metric_window(self.n_steps, self.steps_per_revolution)
+            rms_r = rms(self._hist_err[k0:k1, 0])
+            rms_phi = rms(self._hist_err[k0:k1, 1])
         return {
-            "rms_r": res.rms_r,
-            "rms_phi": res.rms_phi,
-            "divergence_time": res.divergence_time,
-            "reason": res.reason,
-            "episode_n_rhs_evals": res.n_rhs_evals,
+            "rms_r": rms_r,
+            "rms_phi": rms_phi,
+            "divergence_time": k * self.Ts if diverged else None,
+            "reason": f"{STATUS_REASONS[self._status_code]} at k={k}" if diverged else "",
+            "episode_n_rhs_evals": self._n_rhs_total,
         }
 
     def result(self) -> TrackingResult:
