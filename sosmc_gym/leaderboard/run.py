@@ -13,8 +13,9 @@ from __future__ import annotations
 import os
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from typing import Any
@@ -104,11 +105,24 @@ def run_episode(spec: PolicySpec, scenario: Scenario, group: str, keep_series: b
     return Episode(spec.label, scenario.name, group, result.summary(), "", time.perf_counter() - t0, series)
 
 
-def _worker_init() -> None:
-    # Single-threaded math in the workers: no oversubscription of the cores, and results
-    # independent of the thread count.
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
+#: Thread-count variables set to 1 for the workers (no oversubscription of the cores).
+_THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+@contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Spawned workers inherit the environment before they import numpy: one BLAS thread each."""
+    saved = {var: os.environ.get(var) for var in _THREAD_VARS}
+    try:
+        for var in _THREAD_VARS:
+            os.environ.setdefault(var, "1")
+        yield
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
 
 
 def _run_task(task: Task) -> Episode:
@@ -171,7 +185,7 @@ def evaluate_all(
                 progress(i + 1, total)
     else:
         ctx = get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=ctx, initializer=_worker_init) as pool:
+        with _single_threaded_children(), ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=ctx) as pool:
             # Longest first (learning and network policies), so that no worker is left with a
             # long job at the end; the results go back to plan order.
             order = sorted(range(total), key=lambda i: _COST_RANK.get(tasks[i][0].kind, 2))
