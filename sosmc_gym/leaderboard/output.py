@@ -187,6 +187,11 @@ def _fixed(entry: Any) -> tuple[Any, ...]:
     return expand(entry)
 
 
+def _score(v: float) -> str:
+    """A score with 3 decimals, or in scientific notation below 0.1."""
+    return f"{v:.3f}" if v >= 0.1 else f"{v:.2e}"
+
+
 def _um(v: float | None) -> str:
     """An RMS [m] in micrometres: 1 decimal from 1 um, 2 significant digits below."""
     if v is None:
@@ -220,7 +225,7 @@ def table_rows(report: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     header = ["rank", "policy", "score", "diverged", *names]
     rows = []
     for p in report["policies"]:
-        rows.append([str(p["rank"]), p["label"], f"{p['score']:.3f}", str(p["n_diverged"]),
+        rows.append([str(p["rank"]), p["label"], _score(p["score"]), str(p["n_diverged"]),
                      *[entry_cell(p["scenarios"][n]) for n in names]])  # fmt: skip
     return header, rows
 
@@ -256,7 +261,7 @@ def compact_rows(report: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     for p in report["policies"]:
         sc = p["scenarios"]
         worst = max(sc, key=lambda n: sc[n]["ratio"])
-        rows.append([str(p["rank"]), p["label"], f"{p['score']:.3f}", str(p["n_diverged"]),
+        rows.append([str(p["rank"]), p["label"], _score(p["score"]), str(p["n_diverged"]),
                      entry_cell(sc["nominal"]) if "nominal" in sc else "-",
                      entry_cell(sc["randomized"]) if "randomized" in sc else "-",
                      f"{worst} ({sc[worst]['ratio']:.3g})"])  # fmt: skip
