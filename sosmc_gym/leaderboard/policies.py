@@ -24,7 +24,9 @@ User policies (:func:`parse_user_policy`):
   factory, called for every scenario (with ``alpha=<scenario alpha>`` if it accepts an
   ``alpha`` keyword) to return a fresh policy: an object with SB3's
   ``predict(obs, state, episode_start, deterministic)`` or a callable ``obs -> action``.
-- a path ending in ``.zip``: a Stable-Baselines3 model file.
+- a path ending in ``.zip``: a Stable-Baselines3 model file. With its ``.json`` metadata
+  beside it (as ``baselines.train`` writes), it is loaded by :func:`sosmc_gym.agents.load_agent`
+  with the wrappers it was trained with; otherwise as a bare SB3 model acting on the env.
 
 .. warning::
    Loading a Stable-Baselines3 model file unpickles Python objects: it can run arbitrary
@@ -345,7 +347,11 @@ def parse_user_policy(text: str) -> PolicySpec:
         if not path.is_file():
             raise SosmcError(f"policy model file not found: {path}")
         if _module_available("sosmc_gym.agents"):
-            return PolicySpec(agent_label(path), "agent", str(path.resolve()))
+            from .. import agents
+
+            if agents.metadata_path(path).exists():  # trained here: its wrappers come from the metadata
+                return PolicySpec(agent_label(path), "agent", str(path.resolve()))
+        # a bare SB3 model: it acts on the env's own observations and actions
         return PolicySpec(f"SB3 {path.stem}", "sb3", str(path.resolve()))
     resolve_callable(text)
     return PolicySpec(text, "callable", text)
