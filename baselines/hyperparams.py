@@ -6,8 +6,9 @@ or ``"direct"`` (the agent commands ``u`` itself, observation scaled by
 
 - ``n_envs``: parallel environments (on-policy algorithms use several);
 - ``env``: RTRobotEnv keyword arguments used *for training only* (reward shaping);
-- ``divergence_penalty`` (optional): on divergence, charge ``reward_clip`` for every remaining
-  step (:class:`baselines.train.DivergencePenalty`), so that diverging early never pays;
+- ``reward`` (optional): ``"log"`` for the log tracking reward (:class:`baselines.train.RewardShaping`);
+- ``divergence_penalty`` (optional): on divergence, charge the worst per-step cost for every
+  remaining step (:class:`baselines.train.DivergencePenalty`), so that diverging early never pays;
 - ``model``: keyword arguments of the SB3 algorithm's constructor; ``policy_kwargs`` holds
   ``net_arch`` (an MLP) and, where relevant, ``log_std_init``; activation names are strings
   resolved to ``torch.nn`` classes at build time (no torch import here).
@@ -22,9 +23,11 @@ from typing import Any
 
 #: RTRobotEnv settings for training (the evaluation always uses the plain benchmark env).
 TRAIN_ENV: dict[str, Any] = {"reward_length_scale": 1e-4, "reward_clip": 20.0}
-#: A direct agent starts far from the path (errors of cm before it learns anything): a 1 mm length
-#: scale and a cap of 100 per step keep the reward informative up to 1 cm of error.
-TRAIN_ENV_DIRECT: dict[str, Any] = {"reward_length_scale": 1e-3, "reward_clip": 100.0}
+#: A direct agent starts far from the path (errors of cm within a few samples before it learns
+#: anything), where a clipped quadratic reward is flat; it trains on the log reward
+#: ``-log(1 + (e_r^2 + e_phi^2) / l^2)`` (``"reward": "log"``, l = 0.1 mm, no clip): about -0.7 at
+#: 0.1 mm, -9 at 1 cm, -16 at the divergence threshold, informative on every scale.
+TRAIN_ENV_DIRECT: dict[str, Any] = {"reward_length_scale": 1e-4}
 
 HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("ppo", "residual"): {
@@ -46,6 +49,7 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("ppo", "direct"): {
         "n_envs": 8,
         "env": TRAIN_ENV_DIRECT,
+        "reward": "log",
         "divergence_penalty": True,
         "model": {
             "n_steps": 400,
@@ -57,8 +61,9 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
             "clip_range": 0.2,
             "ent_coef": 0.0,
             "max_grad_norm": 0.5,
-            # actions are u / u_max with u_max = (250 N, 1000 N m): exp(-4) = 0.018 is 4.6 N, 18 N m
-            "policy_kwargs": {"net_arch": [128, 128], "log_std_init": -4.0, "activation_fn": "tanh"},
+            # actions are u / u_max with u_max = (250 N, 1000 N m); the start needs hundreds of N m, so
+            # exploration must be wide: exp(-1) = 0.37 (with exp(-4) the agent never left the start)
+            "policy_kwargs": {"net_arch": [128, 128], "log_std_init": -1.0, "activation_fn": "tanh"},
         },
     },
     ("sac", "residual"): {
@@ -80,6 +85,7 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("sac", "direct"): {
         "n_envs": 1,
         "env": TRAIN_ENV_DIRECT,
+        "reward": "log",
         "divergence_penalty": True,
         "model": {
             "learning_rate": 3e-4,
@@ -113,6 +119,7 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("td3", "direct"): {
         "n_envs": 1,
         "env": TRAIN_ENV_DIRECT,
+        "reward": "log",
         "divergence_penalty": True,
         "model": {
             "learning_rate": 1e-3,

@@ -97,8 +97,31 @@ class DivergencePenalty:
         return _Penalty(env)
 
 
+#: Worst per-step cost of the log reward: at the divergence threshold, log(1 + (0.25 m / 0.1 mm)^2) = 15.6.
+LOG_REWARD_WORST = 16.0
+
+
+class RewardShaping:
+    """Training-only log tracking reward ``-log(1 + (e_r^2 + e_phi^2) / l^2)`` from the env's
+    unclipped ``info["reward/tracking_r"]``, ``info["reward/tracking_phi"]`` (already over ``l^2``).
+    Built lazily as a ``gymnasium.Wrapper`` subclass."""
+
+    def __new__(cls, env: Any) -> Any:
+        import gymnasium as gym
+
+        class _LogReward(gym.Wrapper):
+            def step(self, action: Any) -> Any:
+                obs, reward, terminated, truncated, info = self.env.step(action)
+                if "reward/tracking_r" in info:
+                    c = -(info["reward/tracking_r"] + info["reward/tracking_phi"])
+                    reward = -math.log1p(c) + info["reward/control"]
+                return obs, reward, terminated, truncated, info
+
+        return _LogReward(env)
+
+
 def make_env_fn(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize: bool, seed: int,
-                divergence_penalty: bool = False) -> Any:
+                divergence_penalty: bool = False, reward: str = "env") -> Any:
     """A thunk building one training env (picklable for SubprocVecEnv)."""
 
     def _thunk() -> Any:
@@ -115,8 +138,11 @@ def make_env_fn(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize:
             if wrappers.get("residual") is None:
                 ranges["alpha"] = None
             env = DomainRandomization(env, **ranges)
+        if reward == "log":
+            env = RewardShaping(env)
         if divergence_penalty:
-            env = DivergencePenalty(env, per_step=float(kw.get("reward_clip") or 100.0))
+            per_step = LOG_REWARD_WORST if reward == "log" else float(kw.get("reward_clip") or 100.0)
+            env = DivergencePenalty(env, per_step=per_step)
         env.reset(seed=seed)
         return env
 
@@ -318,7 +344,7 @@ def run(args: argparse.Namespace, argv: list[str] | None = None, prog: str = "py
     n_envs = hp["n_envs"]
     variants = [dict(DR_ENV_VARIANTS[i % len(DR_ENV_VARIANTS)]) if args.randomize else {} for i in range(n_envs)]
     fns = [make_env_fn(wrappers, {**env_kwargs, **variants[i]}, args.randomize, args.seed * 1000 + i,
-                       divergence_penalty=bool(hp.get("divergence_penalty", False)))
+                       divergence_penalty=bool(hp.get("divergence_penalty", False)), reward=hp.get("reward", "env"))
            for i in range(n_envs)]
     venv = VecMonitor(SubprocVecEnv(fns) if args.vec == "subproc" and n_envs > 1 else DummyVecEnv(fns))
     venv.seed(args.seed)
