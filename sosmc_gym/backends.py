@@ -6,8 +6,8 @@ with a fixed plant, controller and ``env.reset`` seed). A :class:`Backend` runs 
 
 - ``"local"`` (:class:`LocalBackend`, the default, needs no Ray): a
   :class:`concurrent.futures.ProcessPoolExecutor` over the machine's cores (``spawn`` start
-  method, one BLAS/OpenMP thread per worker); ``workers=1`` runs every task in the calling
-  process, which is the easiest to debug;
+  method, one BLAS/OpenMP thread per worker, set in the environment the workers inherit);
+  ``workers=1`` runs every task in the calling process, which is the easiest to debug;
 - ``"ray"`` (:class:`RayBackend`, ``pip install 'sosmc-gym[ray]'``): one Ray task per item on
   an existing cluster (``address="auto"`` or ``"ray://host:10001"``) or, by default, on a
   local Ray runtime started for the job and shut down by :meth:`Backend.shutdown`.
@@ -40,6 +40,7 @@ import os
 import threading
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from multiprocessing import get_context
 from typing import Any, TypeVar
 
@@ -69,9 +70,24 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _single_thread_init() -> None:
-    for var, value in SINGLE_THREAD_ENV.items():
-        os.environ.setdefault(var, value)
+@contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Set :data:`SINGLE_THREAD_ENV` (where unset) while worker processes are spawned.
+
+    A spawned worker imports numpy before any pool initializer runs, so the variables must
+    be in the environment it inherits; the parent's environment is restored afterwards.
+    """
+    saved = {var: os.environ.get(var) for var in SINGLE_THREAD_ENV}
+    try:
+        for var, value in SINGLE_THREAD_ENV.items():
+            os.environ.setdefault(var, value)
+        yield
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
 
 
 def _call(fn: Callable[..., R], args: tuple[Any, ...], kwargs: dict[str, Any]) -> R:
@@ -197,9 +213,7 @@ class LocalBackend(Backend):
             if self._closed:
                 raise RuntimeError("cannot submit to a backend after shutdown()")
             if self._pool is None:
-                self._pool = ProcessPoolExecutor(
-                    max_workers=self.workers, mp_context=get_context("spawn"), initializer=_single_thread_init
-                )
+                self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"))
             return self._pool
 
     def submit(self, fn: Callable[..., R], /, *args: Any, **kwargs: Any) -> Future[R]:
@@ -213,7 +227,9 @@ class LocalBackend(Backend):
             except BaseException as exc:  # delivered through the future, like a pool
                 fut.set_exception(exc)
             return fut
-        return self._get_pool().submit(fn, *args, **kwargs)
+        pool = self._get_pool()
+        with _single_threaded_children():  # the pool spawns its workers inside submit()
+            return pool.submit(fn, *args, **kwargs)
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         """Stop the worker processes (idempotent)."""

@@ -102,6 +102,16 @@ def test_local_task_exception_propagates(workers, local_pool):
         b.map(math.factorial, [3, -1, 4])
 
 
+def test_local_workers_are_single_threaded(local_pool, monkeypatch):
+    import os
+
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    with LocalBackend(2) as pool:  # a fresh pool: its workers are spawned by these submits
+        seen = pool.map(os.getenv, ["OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"])
+    assert seen == ["1", "1", "1"]
+    assert "OMP_NUM_THREADS" not in os.environ, "the parent's environment must be restored"
+
+
 def test_local_serial_equals_pool_on_leaderboard_episodes(local_pool):
     tasks = _leaderboard_tasks()[:5]
     with LocalBackend(1) as serial:
