@@ -102,7 +102,7 @@ def test_local_task_exception_propagates(workers, local_pool):
         b.map(math.factorial, [3, -1, 4])
 
 
-def test_local_workers_are_single_threaded(local_pool, monkeypatch):
+def test_local_workers_are_single_threaded(monkeypatch):
     import os
 
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
