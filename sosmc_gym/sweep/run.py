@@ -69,7 +69,7 @@ def _trial_name(trial: Any) -> str:
 
 def _run_local(spec: SweepSpec, out_dir: Path, reference: Any, workers: int | None, max_failures: int,
                progress: Callable[[int, int], None] | None) -> list[dict[str, Any]]:
-    from ..backends import LocalBackend
+    from ..backends import LocalBackend, default_workers
 
     trials = spec.trials()
     args = {t.name: (t.to_dict(), spec.to_dict(), reference.to_dict(), str(out_dir / "trials" / trial_slug(t)))
@@ -78,9 +78,9 @@ def _run_local(spec: SweepSpec, out_dir: Path, reference: Any, workers: int | No
     errors: dict[str, str] = {}
     failures = dict.fromkeys(args, 0)
     pending = list(args)
-    n_workers = workers
+    n_workers = default_workers() if workers is None else workers
     while pending:
-        backend = LocalBackend(min(n_workers or len(pending), len(pending)))
+        backend = LocalBackend(min(n_workers, len(pending)))
         broken = False
         try:
             futures = {name: backend.submit(local_trial, *args[name]) for name in pending}
