@@ -369,6 +369,15 @@ def step_single(
     return status[0], c_r, c_phi, tracking, control, n_evals[0]
 
 
+@njit
+def coefficients_rows(P: np.ndarray) -> np.ndarray:
+    """:func:`~sosmc_gym.dynamics.rhs_coefficients` of every row of ``P`` (N, 9): shape (N, 8)."""
+    Cf = np.empty((P.shape[0], N_COEFFS))
+    for i in range(P.shape[0]):
+        rhs_coefficients(P[i], Cf[i])
+    return Cf
+
+
 # Columns of vector_step's ``out``.
 OUT_REWARD, OUT_VALUES, OUT_T, OUT_TERMINATED, OUT_TRUNCATED = 0, 5, 13, 14, 15
 N_OUT = 16
@@ -507,6 +516,7 @@ def vector_step(
     ep_evals: np.ndarray,
     n_steps: int,
     out: np.ndarray,
+    Cf: np.ndarray,
 ) -> None:
     """One step of the batched environment: :func:`step_single`'s work for ``N`` rows.
 
@@ -535,13 +545,14 @@ def vector_step(
         Right-hand-side evaluations of the episode so far; updated.
     n_steps : int
         Horizon: a row truncates when its sample index reaches it.
+    Cf : ndarray, shape (N, 8)
+        ODE coefficients of ``P`` (:func:`coefficients_rows`), kept by the caller.
     out : ndarray, shape (N, 16)
         Receives, per row (the ``OUT_*`` columns): the reward, the info's reward terms
         ``-c_r, -c_phi, -tracking, -control`` (zeros for reset rows), ``[q_d, qbar, u, f]`` at the
         new sample (as :func:`step_single`), ``t`` [s], and ``terminated``, ``truncated`` as 0/1.
     """
     n = X.shape[0]
-    Cf = np.empty((n, N_COEFFS))
     rows = np.empty(n, dtype=np.int64)
     a2 = np.empty(n)
     ok = np.ones(n, dtype=np.bool_)
@@ -556,7 +567,6 @@ def vector_step(
             out[i, OUT_TRUNCATED] = 0.0
         else:
             a2[i] = limit_action_into(actions[i], u_max, U[i])
-            rhs_coefficients(P[i], Cf[i])
             rows[m] = i
             m += 1
     # the integration: the scalar integrator's arithmetic, LANES robots at a time

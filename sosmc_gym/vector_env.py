@@ -37,6 +37,7 @@ from .core import (
     OUT_VALUES,
     STATUS_OK,
     STATUS_REASONS,
+    coefficients_rows,
     observe_rows,
     vector_reset,
     vector_step,
@@ -173,6 +174,7 @@ class RTRobotVectorEnv(VectorEnv):
         self._reward_clip = math.inf if self.reward_clip is None else self.reward_clip
 
         self._P = self._plant_rows(PlantParams() if plant is None else plant, "plant")
+        self._Cf = coefficients_rows(self._P)  # the ODE coefficients, recomputed when _P changes
         # kernel buffers
         self._X = np.zeros((n, N_STATE))
         self._h = np.full(n, self.Ts / 8.0)
@@ -278,6 +280,7 @@ class RTRobotVectorEnv(VectorEnv):
         if "plant" in options:
             P = self._plant_rows(options["plant"], "options['plant']")
             self._P[mask] = P[mask]
+            self._Cf = coefficients_rows(self._P)
         self._draw_noise(mask)
         vector_reset(
             mask, self._X, self._h, self._U, self._ref_table, self._k, self._noise, self._quant, self.Ts,
@@ -331,7 +334,7 @@ class RTRobotVectorEnv(VectorEnv):
             a, self._u_max, resetting, self._X, self._h, self._U, self._P, self._ref_table, self._k,
             self._noise, self._quant, self.Ts, self.rtol, self.atol, self._obs, self._err, self._nev,
             self._status, self._inv_l2, self._reward_clip, self.control_cost_weight, self._k0, self._k1,
-            self._win, self._ep_evals, self.n_steps, out,
+            self._win, self._ep_evals, self.n_steps, out, self._Cf,
         )  # fmt: skip
         terminated = out[:, OUT_TERMINATED] != 0.0
         truncated = out[:, OUT_TRUNCATED] != 0.0

@@ -197,6 +197,13 @@ def test_domain_randomization_per_env_plants() -> None:
     mask = np.array([True, False, False, True])
     env.reset(options={"plant": PlantParams(rigid=True), "reset_mask": mask})
     np.testing.assert_array_equal(env.plant_array[:, 8], [1.0, 0.0, 0.0, 1.0])
+    scalar = RTRobotEnv(plant=PlantParams(rigid=True))
+    scalar.reset(seed=0)
+    act = np.full((4, 2), 0.05, dtype=np.float32)
+    for _ in range(5):  # the new plant is the one simulated
+        obs_v = env.step(act)[0]
+        obs_s = scalar.step(act[0])[0]
+    np.testing.assert_array_equal(obs_v[0], obs_s)
     env.reset(options={"plant": env.plant_array * np.array([1.0] * 8 + [0.0])})
     np.testing.assert_array_equal(env.plant_array[:, 8], 0.0)
 
