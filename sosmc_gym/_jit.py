@@ -28,7 +28,9 @@ except ImportError:  # pragma: no cover - the fallback is tested via py_func
     HAVE_NUMBA = False
 
 
-def njit(func: F | None = None, *, error_model: str = "python", inline: str = "never") -> Any:
+def njit(
+    func: F | None = None, *, error_model: str = "python", inline: str = "never", parallel: bool = False
+) -> Any:
     """Compile ``func`` with ``numba.njit(cache=True)`` if numba is available.
 
     The returned object always has a ``py_func`` attribute holding the original
@@ -36,10 +38,17 @@ def njit(func: F | None = None, *, error_model: str = "python", inline: str = "n
     Python's zero-division check (IEEE results instead of ``ZeroDivisionError``), which lets
     loops vectorize; use it only where no divisor can be zero. ``inline="always"`` inlines
     the function into its callers at numba's IR level (for kernels that must vectorize).
+    ``parallel=True`` lets :func:`prange` loops run on numba's threads.
     """
     if func is None:
-        return lambda f: njit(f, error_model=error_model, inline=inline)
+        return lambda f: njit(f, error_model=error_model, inline=inline, parallel=parallel)
     if HAVE_NUMBA:
-        return _numba.njit(cache=True, error_model=error_model, inline=inline)(func)
+        return _numba.njit(cache=True, error_model=error_model, inline=inline, parallel=parallel)(func)
     func.py_func = func  # type: ignore[attr-defined]
     return func
+
+
+if HAVE_NUMBA:
+    prange = _numba.prange
+else:  # pragma: no cover
+    prange = range

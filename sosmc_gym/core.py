@@ -36,7 +36,7 @@ import numpy as np
 
 from ._jit import njit
 from .dynamics import N_COEFFS, X_PHI, X_PHI_DOT, X_R, X_R_DOT, rhs_coefficients
-from .integrate import bs32_zoh_into, bs32_zoh_rows
+from .integrate import bs32_zoh_into, bs32_zoh_rows, bs32_zoh_rows_parallel
 
 OBS_NAMES = (
     "r", "phi", "r_dot", "phi_dot",
@@ -517,6 +517,7 @@ def vector_step(
     n_steps: int,
     out: np.ndarray,
     Cf: np.ndarray,
+    n_threads: int,
 ) -> None:
     """One step of the batched environment: :func:`step_single`'s work for ``N`` rows.
 
@@ -547,6 +548,8 @@ def vector_step(
         Horizon: a row truncates when its sample index reaches it.
     Cf : ndarray, shape (N, 8)
         ODE coefficients of ``P`` (:func:`coefficients_rows`), kept by the caller.
+    n_threads : int
+        1: integrate on this thread; more: in that many blocks on numba's threads.
     out : ndarray, shape (N, 16)
         Receives, per row (the ``OUT_*`` columns): the reward, the info's reward terms
         ``-c_r, -c_phi, -tracking, -control`` (zeros for reset rows), ``[q_d, qbar, u, f]`` at the
@@ -570,7 +573,10 @@ def vector_step(
             rows[m] = i
             m += 1
     # the integration: the scalar integrator's arithmetic, LANES robots at a time
-    bs32_zoh_rows(rows[:m], X, U, Cf, Ts, rtol, atol, h, n_evals, ok)
+    if n_threads > 1:
+        bs32_zoh_rows_parallel(rows[:m], n_threads, X, U, Cf, Ts, rtol, atol, h, n_evals, ok)
+    else:
+        bs32_zoh_rows(rows[:m], X, U, Cf, Ts, rtol, atol, h, n_evals, ok)
     for i in range(n):
         if not autoreset[i]:
             _finish_row(i, X, h, U, P, ref_table, k, noise, quant, obs, err, n_evals, status, h[i], n_evals[i], ok[i])

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import njit
+from ._jit import njit, prange
 from .dynamics import N_COEFFS, rhs_coefficients, rhs_values
 
 #: Default relative tolerance of the step-size control. With it, the benchmark metric is
@@ -442,6 +442,31 @@ def bs32_zoh_rows(
             else:
                 lrow[ln] = -1
                 n_active -= 1
+
+
+@njit(error_model="numpy", parallel=True)
+def bs32_zoh_rows_parallel(
+    rows: np.ndarray,
+    n_blocks: int,
+    X: np.ndarray,
+    U: np.ndarray,
+    Cf: np.ndarray,
+    Ts: float,
+    rtol: float,
+    atol: float,
+    h: np.ndarray,
+    n_evals: np.ndarray,
+    ok: np.ndarray,
+) -> None:
+    """:func:`bs32_zoh_rows` on ``n_blocks`` contiguous blocks of ``rows`` in parallel (numba threads).
+
+    The robots are independent, so the results are those of :func:`bs32_zoh_rows`, bit for bit.
+    """
+    m = rows.shape[0]
+    for b in prange(n_blocks):
+        lo = b * m // n_blocks
+        hi = (b + 1) * m // n_blocks
+        bs32_zoh_rows(rows[lo:hi], X, U, Cf, Ts, rtol, atol, h, n_evals, ok)
 
 
 # fields of the lane buffer of bs32_zoh_rows

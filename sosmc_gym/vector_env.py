@@ -99,6 +99,7 @@ class RTRobotVectorEnv(VectorEnv):
     | plant | PlantParams, list or ndarray | PlantParams() | - | one plant, one per row, or ``(num_envs, 9)`` rows |
     | rigid | bool or None | None | - | override every row's ``rigid`` |
     | autoreset_mode | str or AutoresetMode | "NextStep" | - | ``"NextStep"`` or ``"SameStep"`` |
+    | num_threads | int | 1 | - | integrate in that many row blocks on numba's threads (same results) |
 
     (rows of :meth:`PlantParams.as_array` for the array form), and every other keyword of
     :class:`~sosmc_gym.RTRobotEnv` (``trajectory``,
@@ -134,10 +135,14 @@ class RTRobotVectorEnv(VectorEnv):
         control_cost_weight: float = 0.0,
         render_mode: str | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        num_threads: int = 1,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise SosmcError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.num_envs = int(num_envs)
+        if isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer)) or num_threads < 1:
+            raise SosmcError(f"num_threads must be an integer >= 1, got {num_threads!r}")
+        self.num_threads = int(num_threads)
         try:
             mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else AutoresetMode(autoreset_mode)
         except ValueError:
@@ -334,7 +339,7 @@ class RTRobotVectorEnv(VectorEnv):
             a, self._u_max, resetting, self._X, self._h, self._U, self._P, self._ref_table, self._k,
             self._noise, self._quant, self.Ts, self.rtol, self.atol, self._obs, self._err, self._nev,
             self._status, self._inv_l2, self._reward_clip, self.control_cost_weight, self._k0, self._k1,
-            self._win, self._ep_evals, self.n_steps, out, self._Cf,
+            self._win, self._ep_evals, self.n_steps, out, self._Cf, self.num_threads,
         )  # fmt: skip
         terminated = out[:, OUT_TERMINATED] != 0.0
         truncated = out[:, OUT_TRUNCATED] != 0.0

@@ -364,3 +364,19 @@ def test_lane_integrator_is_bitwise_the_scalar_one() -> None:
     assert not oka[7]
     assert not oka[12]
     assert oka.sum() >= n - 2
+
+
+def test_threads_give_the_same_results() -> None:
+    """num_threads > 1 integrates row blocks on numba's threads: bit for bit the one-thread results."""
+    plants = PLANTS * 5
+    kw = {"num_envs": len(plants), "plant": plants, "n_revolutions": 0.25}
+    one, two = RTRobotVectorEnv(**kw), RTRobotVectorEnv(num_threads=2, **kw)
+    np.testing.assert_array_equal(one.reset(seed=1)[0], two.reset(seed=1)[0])
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        a = rng.uniform(-0.5, 0.5, (len(plants), 2)).astype(np.float32)
+        r1, r2 = one.step(a), two.step(a)
+        for x, y in zip(r1[:4], r2[:4], strict=True):
+            np.testing.assert_array_equal(x, y)
+    with pytest.raises(ValueError, match="num_threads"):
+        RTRobotVectorEnv(num_envs=2, num_threads=0)

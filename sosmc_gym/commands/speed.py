@@ -73,12 +73,20 @@ def _sosmc_policy(env: Any, seed: int) -> Callable[[np.ndarray, np.ndarray], np.
 Policy = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-def vector_steps_per_second(env: Any, policy: Callable[[Any, int], Policy], seconds: float, seed: int = 0) -> float:
+def vector_steps_per_second(
+    env: Any,
+    policy: Callable[[Any, int], Policy],
+    seconds: float,
+    seed: int = 0,
+    clock: Callable[[], float] | None = None,
+) -> float:
     """Env-steps per second (``num_envs`` x batched steps per second) of a Gymnasium vector env.
 
     The env autoresets by itself; the policy's time is included (it is part of the loop).
-    Runs a short warm-up, then at least ``seconds`` of batched steps.
+    Runs a short warm-up, then at least ``seconds`` of batched steps, timed by ``clock``
+    (default: this process's CPU time).
     """
+    clock = _clock if clock is None else clock
     act = policy(env, seed)
     obs, _ = env.reset(seed=seed)
     start = np.ones(env.num_envs, dtype=bool)
@@ -86,13 +94,13 @@ def vector_steps_per_second(env: Any, policy: Callable[[Any, int], Policy], seco
         obs, _, te, tr, _ = env.step(act(obs, start))
         start = te | tr
     n = 0
-    t0 = _clock()
+    t0 = clock()
     while True:
         for _ in range(4):
             obs, _, te, tr, _ = env.step(act(obs, start))
             start = te | tr
         n += 4
-        dt = _clock() - t0
+        dt = clock() - t0
         if dt >= seconds:
             return n * env.num_envs / dt
 
@@ -122,6 +130,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--n-envs", type=int, nargs="+", default=[1, 64, 1024, 16384], metavar="N", help="--vector: batch sizes"
     )
     p.add_argument("--seconds", type=float, default=0.5, help="--vector: minimum time per measurement [s]")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=0,
+        metavar="T",
+        help="--vector: also time the native env integrating on T numba threads (wall clock; 0: skip)",
+    )
     p.add_argument(
         "--sync-max-n",
         type=int,
@@ -175,6 +190,17 @@ def run_vector(args: argparse.Namespace) -> int:
         ("CartPole-v1 native, random", cartpole, _random_policy),
         ("RTRobot SyncVectorEnv, random", sync, _random_policy),
     ]
+    if args.threads < 0:
+        raise ValueError(f"--threads must be >= 0, got {args.threads}")
+    if args.threads > 1:
+        name_t = f"RTRobot native, random, {args.threads} threads (wall clock)"
+
+        def native_threads(n: int) -> Any:
+            return gym.make_vec(
+                "RTRobot-v0", num_envs=n, vectorization_mode="vector_entry_point", num_threads=args.threads
+            )
+
+        setups.insert(1, (name_t, native_threads, _random_policy))
     results: dict[tuple[str, int], float | None] = {}
     for n in args.n_envs:
         built = {}
@@ -186,7 +212,9 @@ def run_vector(args: argparse.Namespace) -> int:
         for _ in range(args.repeats):  # interleaved, so all see the same machine load
             for name, _, policy in setups:
                 if name in built:
-                    best[name] = max(best[name], vector_steps_per_second(built[name], policy, args.seconds))
+                    clock = time.perf_counter if "wall clock" in name else _clock
+                    sps = vector_steps_per_second(built[name], policy, args.seconds, clock=clock)
+                    best[name] = max(best[name], sps)
         for name, *_ in setups:
             results[(name, n)] = best.get(name)
         for env in built.values():
