@@ -61,7 +61,8 @@ def _step_factor(err: float) -> float:
 def _err_comp(m: float, xi: float, yi: float, ei: float, rtol: float, atol: float) -> float:
     sc = atol + rtol * max(abs(xi), abs(yi))
     v = abs(ei) / sc
-    return m if v <= m else v  # also propagates NaN
+    # as the original loop `if not v <= m: m = v`: a NaN v is taken, but a later finite v replaces it
+    return m if v <= m else v
 
 
 @njit(error_model="numpy", inline="always")
