@@ -64,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
 
     console = Console()
     err = Console(stderr=True, soft_wrap=True)
-    scenarios = list(SCENARIOS.values()) if not args.scenario else [get_scenario(n) for n in args.scenario]
+    names = list(dict.fromkeys(args.scenario)) if args.scenario else list(SCENARIOS)  # once each, in order
+    scenarios = [get_scenario(n) for n in names]
     if args.jobs < 1:
         raise SosmcError(f"--jobs must be >= 1, got {args.jobs}")
     specs, skipped = default_policies(include_agents=not args.no_agents, include_ilc=not args.no_ilc)

@@ -64,6 +64,10 @@ def run_leaderboard(
     scenarios = list(SCENARIOS.values()) if scenarios is None else list(scenarios)
     if not scenarios:
         raise SosmcError(f"no scenarios to run. Available: {list(SCENARIOS)}")
+    names = [e.name for e in scenarios]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise SosmcError(f"scenarios must be unique, got duplicates {dupes}")
     policies = list(policies)
     if reference not in [p.label for p in policies]:
         ref = [p for p in reference_specs() if p.label == reference]
