@@ -36,8 +36,8 @@ one encoder count per sample at 100 Hz (what a differentiated encoder resolves).
 is drawn from the env's generator, seeded by ``env.reset(seed=scenario.seed)``.
 
 The faster circle uses 1.5 s per revolution: at 1 s the adaptive SOSMC of Table 1
-diverges (the commands saturate the actuator limit), and the score needs a reference run
-that does not diverge.
+diverges at t = 1.39 s (its radial force saturates at the 250 N actuator limit; without the
+limit it does not diverge), and the score needs a reference run that does not diverge.
 
 Changing any scenario, adding or removing one changes :data:`SUITE_VERSION`; results of
 different suite versions are not comparable.
