@@ -29,6 +29,7 @@ DEFAULT_OUT = "leaderboard-results"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Register the options of ``sosmc-gym leaderboard`` on ``p``."""
     p.add_argument("--out", "-o", type=Path, default=Path(DEFAULT_OUT),
                    help="directory for leaderboard.{md,csv,json} and the PNGs; if it already holds a result, "
                         "a new DIR-2, DIR-3, ... is used unless --force")  # fmt: skip
@@ -59,6 +60,7 @@ def _command_line(args: argparse.Namespace) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the leaderboard, print the table, write the files; returns the exit status (0)."""
     from ..leaderboard import default_policies, parse_user_policy, run_leaderboard
     from ..leaderboard.output import resolve_out_dir, rich_table, write_results
 
