@@ -63,12 +63,14 @@ STATUS_REASONS = {
     STATUS_ERR_PHI: f"|phi_d - phi| > {MAX_ERR_PHI} rad",
 }
 
-_F32_MAX = 3.0e38
+#: Bound of every observation entry (the observation space is [-OBS_BOUND, OBS_BOUND]^14); a run
+#: diverges (|r_d - r| > 0.25 m) long before a physical quantity gets near it.
+OBS_BOUND = 1.0e6
 
 
 @njit
 def _clip32(v: float) -> float:
-    return min(_F32_MAX, max(-_F32_MAX, v))
+    return min(OBS_BOUND, max(-OBS_BOUND, v))
 
 
 @njit
@@ -88,7 +90,7 @@ def observe_into(
     quant : ndarray, shape (2,)
         Encoder resolution of ``r, phi`` [m, rad]; 0 disables quantization.
     obs : ndarray, shape (14,)
-        Receives the observation (any float dtype; values clipped to the float32 range).
+        Receives the observation (any float dtype; values clipped to +-OBS_BOUND).
     err : ndarray, shape (2,)
         Receives the metric's errors ``r_d - r`` [m] and ``r_d (phi_d - phi)`` [m].
 
@@ -119,7 +121,7 @@ def observe_into(
     e_phi = ref[1] - x[X_PHI]
     err[0] = e_r
     err[1] = ref[0] * e_phi
-    for j in range(4):
+    for j in range(6):
         if not np.isfinite(x[j]):
             return STATUS_NONFINITE
     if abs(e_r) > MAX_ERR_R:

@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .controllers.base import DEFAULT_U_MAX, _check_u_max
-from .core import N_OBS, OBS_NAMES, OBS_UNITS, STATUS_OK, STATUS_REASONS, observe_into, step_single
+from .core import N_OBS, OBS_BOUND, OBS_NAMES, OBS_UNITS, STATUS_OK, STATUS_REASONS, observe_into, step_single
 from .dynamics import N_STATE, X_F, X_PHI, X_R, X_R_DOT, X_T
 from .errors import SosmcError, check_finite, check_positive
 from .integrate import DEFAULT_ATOL, DEFAULT_RTOL
@@ -50,25 +50,26 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Observation Space
 
-    ``Box(-inf, inf, (14,), float32)``; names in ``OBS_NAMES``. ``q``, ``q_dot`` are the
+    ``Box(-1e6, 1e6, (14,), float32)`` (entries clipped to that range; a run diverges long before);
+    names in ``OBS_NAMES``. ``q``, ``q_dot`` are the
     measurements (noisy and quantized if configured); the motor states are not observed.
 
     | Num | Observation | Min | Max | Unit |
     |-----|-------------|-----|-----|------|
-    | 0   | r           | -inf | inf | m |
-    | 1   | phi         | -inf | inf | rad |
-    | 2   | r_dot       | -inf | inf | m/s |
-    | 3   | phi_dot     | -inf | inf | rad/s |
-    | 4   | r_d         | -inf | inf | m |
-    | 5   | phi_d       | -inf | inf | rad |
-    | 6   | r_dot_d     | -inf | inf | m/s |
-    | 7   | phi_dot_d   | -inf | inf | rad/s |
-    | 8   | r_ddot_d    | -inf | inf | m/s^2 |
-    | 9   | phi_ddot_d  | -inf | inf | rad/s^2 |
-    | 10  | rbar = r_d - r | -inf | inf | m |
-    | 11  | phibar = phi_d - phi | -inf | inf | rad |
-    | 12  | rbar_dot    | -inf | inf | m/s |
-    | 13  | phibar_dot  | -inf | inf | rad/s |
+    | 0   | r           | -1e6 | 1e6 | m |
+    | 1   | phi         | -1e6 | 1e6 | rad |
+    | 2   | r_dot       | -1e6 | 1e6 | m/s |
+    | 3   | phi_dot     | -1e6 | 1e6 | rad/s |
+    | 4   | r_d         | -1e6 | 1e6 | m |
+    | 5   | phi_d       | -1e6 | 1e6 | rad |
+    | 6   | r_dot_d     | -1e6 | 1e6 | m/s |
+    | 7   | phi_dot_d   | -1e6 | 1e6 | rad/s |
+    | 8   | r_ddot_d    | -1e6 | 1e6 | m/s^2 |
+    | 9   | phi_ddot_d  | -1e6 | 1e6 | rad/s^2 |
+    | 10  | rbar = r_d - r | -1e6 | 1e6 | m |
+    | 11  | phibar = phi_d - phi | -1e6 | 1e6 | rad |
+    | 12  | rbar_dot    | -1e6 | 1e6 | m/s |
+    | 13  | phibar_dot  | -1e6 | 1e6 | rad/s |
 
     ## Rewards
 
@@ -196,7 +197,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         self.render_mode = render_mode
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(N_OBS,), dtype=np.float32)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(N_OBS,), dtype=np.float32)
         self.obs_names = OBS_NAMES
         self.obs_units = OBS_UNITS
 

@@ -61,7 +61,10 @@ def _step_factor(err: float) -> float:
 def _err_comp(m: float, xi: float, yi: float, ei: float, rtol: float, atol: float) -> float:
     sc = atol + rtol * max(abs(xi), abs(yi))
     v = abs(ei) / sc
-    # as the original loop `if not v <= m: m = v`: a NaN v is taken, but a later finite v replaces it
+    # a NaN anywhere (or an infinite trial state, which makes sc infinite) poisons the norm: the
+    # trial is rejected instead of accepting a non-finite state
+    if m != m or v != v or sc == np.inf:
+        return np.nan
     return m if v <= m else v
 
 
