@@ -66,8 +66,11 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
 
     res = wrappers.get("residual")
     e: Any = env
-    while isinstance(e, gym.Wrapper):  # already wrapped: leave it
+    while isinstance(e, gym.Wrapper):  # already wrapped: leave it (after checking it matches)
         if isinstance(e, (ResidualAction, ScaledObservation)):
+            if isinstance(e, ResidualAction) != (res is not None):
+                want = "a ResidualAction" if res is not None else "a ScaledObservation (direct agent)"
+                raise SosmcError(f"env is already wrapped with a {type(e).__name__}, but the agent needs {want}")
             if base_alpha is not None and isinstance(e, ResidualAction) and e.base_alpha != base_alpha:
                 e.set_base_alpha(base_alpha)
             return env

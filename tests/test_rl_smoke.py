@@ -104,6 +104,8 @@ def test_direct_agent_uses_scaled_observation(tmp_path):
     assert agent.base_alpha is None
     assert not agent.is_residual
     assert isinstance(agent.wrap_env(RTRobotEnv()), ScaledObservation)
+    with pytest.raises(ValueError, match="already wrapped with a ResidualAction"):
+        agent.wrap_env(ResidualAction(RTRobotEnv()))
     evaluate(agent)  # runs (a barely trained direct agent may well diverge)
 
 
