@@ -394,19 +394,34 @@ def test_agents_skipped_with_a_reason(monkeypatch):
     assert "stable-baselines3 is not installed" in skipped[0]["reason"]
 
 
-def test_agent_spec_loads_with_the_scenario_alpha(monkeypatch):
+def test_agent_spec_loads_with_the_scenario_alpha(monkeypatch, tmp_path):
     agents = pytest.importorskip("sosmc_gym.agents")
+    from sosmc_gym.leaderboard import policies
+
     calls = []
 
-    def fake_load(path, base_alpha=None):
-        calls.append((Path(path).name, base_alpha))
-        return "agent"
+    class FakeLoaded:
+        def __init__(self, model, metadata, name="agent", base_alpha=None):
+            self.model, self.metadata, self.name, self.base_alpha = model, metadata, name, base_alpha
 
+    def fake_load(path, base_alpha=None):
+        calls.append(Path(path).name)
+        return FakeLoaded("weights", {"wrappers": {}}, name=Path(path).stem)
+
+    model = tmp_path / "fake.zip"
+    model.write_bytes(b"not a real model")
     monkeypatch.setattr(agents, "load_agent", fake_load)
-    monkeypatch.setattr("sosmc_gym.leaderboard.policies._single_thread_torch", lambda: None)
-    spec = PolicySpec("RL fake", "agent", "/models/fake.zip")
-    assert spec.build(get_scenario("alpha_0.5")) == "agent"
-    assert calls == [("fake.zip", 0.5)]
+    monkeypatch.setattr(agents, "LoadedAgent", FakeLoaded)
+    monkeypatch.setattr(policies, "_single_thread_torch", lambda: None)
+    monkeypatch.setattr(policies, "_AGENT_CACHE", {})
+    spec = PolicySpec("RL fake", "agent", str(model))
+    a = spec.build(get_scenario("alpha_0.5"))
+    b = spec.build(get_scenario("alpha_2"))
+    assert (a.base_alpha, b.base_alpha) == (0.5, 2.0)  # the scenario's alpha
+    assert a is not b
+    assert a.metadata is not b.metadata  # fresh per scenario
+    assert a.model is b.model == "weights"  # the read-only weights are loaded once per process
+    assert calls == ["fake.zip"]
 
 
 @pytest.mark.slow

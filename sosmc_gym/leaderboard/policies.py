@@ -117,11 +117,10 @@ class PolicySpec:
             return _build_ilc(scenario)
         if self.kind == "agent":
             _single_thread_torch()
-            from .. import agents
 
             # A residual agent's base controller starts from the scenario's alpha; a direct
             # agent has no model to initialize and ignores it.
-            return agents.load_agent(Path(self.target), base_alpha=alpha)
+            return _fresh_agent(Path(self.target), alpha)
         if self.kind == "sb3":
             _single_thread_torch()
             return load_sb3_model(Path(self.target))
@@ -194,6 +193,27 @@ def _single_thread_torch() -> None:
     except ImportError:  # pragma: no cover - only without torch, where loading fails anyway
         return
     torch.set_num_threads(1)
+
+
+#: Loaded agents of this process: (path, size, mtime) -> LoadedAgent. SB3's deterministic
+#: ``predict`` does not change the network, so the weights are loaded once per process and
+#: each episode gets a new :class:`~sosmc_gym.agents.LoadedAgent` (its own metadata copy,
+#: base_alpha and wrappers) around them.
+_AGENT_CACHE: dict[tuple[str, int, int], Any] = {}
+
+
+def _fresh_agent(path: Path, alpha: float) -> Any:
+    """A new LoadedAgent for ``path`` with base ``alpha``, sharing the (read-only) SB3 model."""
+    import copy
+
+    from .. import agents
+
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    if key not in _AGENT_CACHE:
+        _AGENT_CACHE[key] = agents.load_agent(path)
+    loaded = _AGENT_CACHE[key]
+    return agents.LoadedAgent(loaded.model, copy.deepcopy(loaded.metadata), name=loaded.name, base_alpha=alpha)
 
 
 def agent_label(path: Path, agent: Any | None = None) -> str:
