@@ -83,9 +83,8 @@ def run(args: argparse.Namespace) -> int:
         skipped.append({"label": "RL agents", "reason": "--no-agents"})
     if args.no_ilc:
         skipped.append({"label": "ILC", "reason": "--no-ilc"})
-    out_dir = resolve_out_dir(args.out, force=args.force)
-    if out_dir != args.out:
-        err.print(f"[yellow]{args.out} already holds a result; writing to {out_dir} (use --force to overwrite)")
+    if args.out.exists() and not args.out.is_dir():
+        raise SosmcError(f"--out must be a directory, but {args.out} is a file")
     for s in skipped:
         err.print(f"[yellow]skipped {s['label']}: {s['reason']}")
 
@@ -97,6 +96,10 @@ def run(args: argparse.Namespace) -> int:
         lb = run_leaderboard(specs, scenarios, jobs=args.jobs, skipped=skipped,
                              progress=lambda done, total: bar.update(task, completed=done, total=total),
                              argv=_command_line(args))  # fmt: skip
+    # Chosen after the run, so that an interrupted run leaves no empty directory behind.
+    out_dir = resolve_out_dir(args.out, force=args.force)
+    if out_dir != args.out:
+        err.print(f"[yellow]{args.out} already holds a result; writing to {out_dir} (use --force to overwrite)")
     plots: list[Path] = []
     if not args.no_plots:
         try:
@@ -117,5 +120,5 @@ def run(args: argparse.Namespace) -> int:
         console.print(f"(narrow terminal: every scenario's column is in {out_dir / 'leaderboard.md'})")
     prov = lb.report["provenance"]
     console.print(f"{len(lb.episodes)} episodes in {prov['wall_time_s']:.1f} s with {args.jobs} worker(s); "
-                  f"wrote {', '.join(str(p) for p in [*paths, *(out_dir / p.name for p in plots)])}")  # fmt: skip
+                  f"wrote {', '.join(str(p) for p in [*paths, *plots])}")  # fmt: skip
     return 0
