@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+import sosmc_gym
 from sosmc_gym.cli import main
 from sosmc_gym.leaderboard import PolicySpec, parse_user_policy, reference_specs, run_leaderboard
 from sosmc_gym.leaderboard.output import (
@@ -375,6 +376,24 @@ def test_ilc_spec_builds_with_the_scenario_alpha():
     assert len(specs) + len(skipped) == 1
     policy = _build_ilc(get_scenario("alpha_2"), n_trials=0)
     assert policy.base_alpha == 2.0
+
+
+def test_shipped_ilc_is_the_default_and_relearn_is_opt_in():
+    pytest.importorskip("sosmc_gym.ilc")
+    from sosmc_gym.leaderboard.policies import default_policies
+
+    specs, _ = default_policies(include_agents=False)
+    kinds = [s.kind for s in specs]
+    assert "ilc_shipped" in kinds
+    assert "ilc" not in kinds
+    specs, _ = default_policies(include_agents=False, include_ilc_relearn=True)
+    assert {"ilc_shipped", "ilc"} <= {s.kind for s in specs}
+    shipped = next(s for s in specs if s.kind == "ilc_shipped")
+    policy = shipped.build(get_scenario("nominal"))
+    assert policy.frozen
+    res = sosmc_gym.evaluate(policy, env=get_scenario("nominal").make_env())
+    ref = sosmc_gym.evaluate(sosmc_gym.AdaptiveSOSMC(gamma=100))
+    assert res.rms_r < 0.01 * ref.rms_r  # learned on this very task
 
 
 def test_agents_skipped_with_a_reason(monkeypatch):

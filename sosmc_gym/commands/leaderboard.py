@@ -40,7 +40,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", "-s", action="append", default=None, metavar="NAME",
                    help=f"run only these scenarios (repeatable); one of {list(SCENARIOS)}")
     p.add_argument("--no-agents", action="store_true", help="skip the shipped RL agents")
-    p.add_argument("--no-ilc", action="store_true", help="skip the ILC policy (it learns on every scenario first)")
+    p.add_argument("--no-ilc", action="store_true", help="skip the shipped (nominal-trained, frozen) ILC policy")
+    p.add_argument("--ilc-relearn", action="store_true",
+                   help="also rank the ILC re-learned on every scenario's own task (a yardstick of what "
+                        "repeating the task buys, not a one-shot policy; about 3x the run time)")
     p.add_argument("--jobs", "-j", type=int, default=2, help="worker processes (1: run in this process)")
     p.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -53,7 +56,7 @@ def _command_line(args: argparse.Namespace) -> list[str]:
         cmd += ["--policy", text]
     for name in args.scenario or []:
         cmd += ["--scenario", name]
-    for flag in ("force", "no_agents", "no_ilc", "no_plots", "no_progress"):
+    for flag in ("force", "no_agents", "no_ilc", "ilc_relearn", "no_plots", "no_progress"):
         if getattr(args, flag):
             cmd.append("--" + flag.replace("_", "-"))
     return cmd
@@ -70,7 +73,9 @@ def run(args: argparse.Namespace) -> int:
     scenarios = [get_scenario(n) for n in names]
     if args.jobs < 1:
         raise SosmcError(f"--jobs must be >= 1, got {args.jobs}")
-    specs, skipped = default_policies(include_agents=not args.no_agents, include_ilc=not args.no_ilc)
+    specs, skipped = default_policies(
+        include_agents=not args.no_agents, include_ilc=not args.no_ilc, include_ilc_relearn=args.ilc_relearn
+    )
     for text in args.policy:
         spec = parse_user_policy(text)
         if spec.label in [s.label for s in specs] and spec.kind in ("agent", "sb3"):

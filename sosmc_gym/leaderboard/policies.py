@@ -9,10 +9,14 @@ The ranked set (:func:`default_policies`):
 - the reference controllers of SPEC section 4: adaptive SOSMC with gamma in {0, 1, 10, 100},
   modified SOSMC (gamma = 100), Kelly (gamma = 100) and the computed-torque PD baseline,
   built by :func:`sosmc_gym.controllers.make_controller` with the scenario's ``alpha``;
-- the ILC policy of :mod:`sosmc_gym.ilc` (SOSMC gamma = 100 plus a learned feedforward),
-  when that module is present: it practises on each scenario's own task (another noise
-  seed, :meth:`~sosmc_gym.ilc.ILCPolicy.learn`'s default number of trials), then is frozen
-  and evaluated like the others;
+- the shipped ILC policy of :mod:`sosmc_gym.ilc` (``baselines/pretrained/ilc_sosmc.npz``: a
+  feedforward learned offline over repeated trials on the nominal task on top of SOSMC, then
+  frozen), the reference policy residual RL is compared with; its feedforward belongs to the
+  nominal circle, so on other paths and plants it shows what a frozen ILC is worth there;
+- optionally (``include_ilc_relearn``, ``--ilc-relearn``) a yardstick that is not a one-shot
+  policy: the ILC re-learned on each scenario's own task (another noise seed,
+  :meth:`~sosmc_gym.ilc.ILCPolicy.learn`'s default number of trials) before it is evaluated,
+  i.e. what repetition of the very task buys;
 - every shipped RL agent (``baselines/pretrained/*.zip``, listed by
   :func:`sosmc_gym.agents.list_shipped_agents`), when :mod:`sosmc_gym.agents` and
   Stable-Baselines3 are installed. Agents that cannot be loaded are skipped, with the reason.
@@ -62,7 +66,7 @@ REFERENCE_POLICIES: tuple[tuple[str, str, dict[str, float]], ...] = (
 )
 
 #: Kinds of :class:`PolicySpec`.
-KINDS = ("reference", "ilc", "agent", "callable", "sb3")
+KINDS = ("reference", "ilc", "ilc_shipped", "agent", "callable", "sb3")
 
 
 @dataclass(frozen=True)
@@ -115,6 +119,10 @@ class PolicySpec:
             return make_controller(self.target, alpha=alpha, **dict(self.kwargs))
         if self.kind == "ilc":
             return _build_ilc(scenario)
+        if self.kind == "ilc_shipped":
+            from ..ilc import ILCPolicy
+
+            return ILCPolicy.load(self.target)
         if self.kind == "agent":
             _single_thread_torch()
 
@@ -167,8 +175,25 @@ def _build_ilc(scenario: Scenario, n_trials: int | None = None) -> Any:
     return policy
 
 
+def shipped_ilc_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
+    """The shipped, frozen ILC policy (learned on the nominal task), else a skip record."""
+    if not _module_available("sosmc_gym.ilc"):
+        return [], [{"label": "ILC (shipped)", "reason": "sosmc_gym.ilc is not available in this installation"}]
+    try:
+        from ..agents import PRETRAINED_DIR
+        from ..ilc import ILCPolicy
+
+        path = PRETRAINED_DIR / "ilc_sosmc.npz"
+        if not path.exists():
+            raise SosmcError(f"{path} not found (a source checkout ships it)")
+        ILCPolicy.load(str(path))
+    except Exception as exc:  # any failure means: skip it and say why
+        return [], [{"label": "ILC (shipped)", "reason": f"{type(exc).__name__}: {exc}"}]
+    return [PolicySpec("ILC (shipped, nominal-trained, frozen)", "ilc_shipped", str(path.resolve()))], []
+
+
 def ilc_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
-    """The ILC policy if :mod:`sosmc_gym.ilc` is present, else a skip record."""
+    """The ILC re-learned per scenario if :mod:`sosmc_gym.ilc` is present, else a skip record."""
     if not _module_available("sosmc_gym.ilc"):
         return [], [{"label": "ILC", "reason": "sosmc_gym.ilc is not available in this installation"}]
     try:
@@ -182,7 +207,7 @@ def ilc_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
         n_trials = inspect.signature(ILCPolicy.learn).parameters["n_trials"].default
     except (KeyError, TypeError, ValueError):
         n_trials = None
-    label = "ILC" if not isinstance(n_trials, int) else f"ILC ({n_trials} trials per scenario)"
+    label = "ILC re-learned per scenario" + ("" if not isinstance(n_trials, int) else f" ({n_trials} trials)")
     return [PolicySpec(label, "ilc", "sosmc_gym.ilc")], []
 
 
@@ -259,12 +284,19 @@ def shipped_agent_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
 
 
 def default_policies(
-    include_agents: bool = True, include_ilc: bool = True
+    include_agents: bool = True, include_ilc: bool = True, include_ilc_relearn: bool = False
 ) -> tuple[list[PolicySpec], list[dict[str, str]]]:
-    """The ranked set: reference controllers, ILC, shipped agents; plus the skip records."""
+    """The ranked set: reference controllers, the shipped ILC, shipped agents; plus the skip records.
+
+    ``include_ilc_relearn`` adds the ILC re-learned on every scenario (a yardstick, not one-shot).
+    """
     specs = reference_specs()
     skipped: list[dict[str, str]] = []
     if include_ilc:
+        extra, why = shipped_ilc_specs()
+        specs += extra
+        skipped += why
+    if include_ilc_relearn:
         extra, why = ilc_specs()
         specs += extra
         skipped += why
@@ -389,4 +421,5 @@ __all__ = [
     "reference_specs",
     "resolve_callable",
     "shipped_agent_specs",
+    "shipped_ilc_specs",
 ]

@@ -27,7 +27,7 @@ from .policies import PolicySpec
 SERIES_SCENARIOS = ("nominal",)
 
 #: Submission order of the policy kinds in the pool (expensive first).
-_COST_RANK = {"ilc": 0, "agent": 1, "sb3": 1, "callable": 2, "reference": 3}
+_COST_RANK = {"ilc": 0, "agent": 1, "sb3": 1, "ilc_shipped": 2, "callable": 2, "reference": 3}
 
 #: Default number of worker processes (this machine has 2 cores).
 DEFAULT_JOBS = 2
