@@ -19,7 +19,6 @@ from .metrics import TrackingResult, effort_stats, metric_window, rms
 from .params import PlantParams
 from .trajectories import CartesianPath, make_trajectory
 
-
 #: Attributes of RTRobotEnv that are views of its packed kernel buffers.
 _VIEWS = ("_X", "_h", "_U", "_noise", "_err", "_k", "_nev", "_status", "_hist_x", "_hist_err", "_hist_u")
 
@@ -105,7 +104,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
     | n_revolutions | float | 2.0 | - | episode length in revolutions of the path |
     | Ts | float | 0.01 | s | sample time |
     | u_max | tuple of float | (250.0, 1000.0) | N, N m | actuator limit and action scale |
-    | noise_std | tuple of float | (0.0, 0.0, 0.0, 0.0) | m, rad, m/s, rad/s | Gaussian noise on r, phi, r_dot, phi_dot |
+    | noise_std | tuple of float | (0.0, 0.0, 0.0, 0.0) | m, rad, m/s, rad/s | noise std of r, phi, r_dot, phi_dot |
     | quantization | tuple of float | (0.0, 0.0) | m, rad | encoder resolution of r, phi (0: none) |
     | rtol | float | 5e-05 | - | integrator relative tolerance |
     | atol | float | 1e-08 | SI | integrator absolute tolerance |
@@ -127,7 +126,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
     - v0: initial release (the benchmark of SPEC sections 1 to 5).
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 50}  # noqa: RUF012
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 100}  # noqa: RUF012
 
     def __init__(
         self,
@@ -159,12 +158,12 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         check_positive("n_revolutions", n_revolutions, "revolutions")
         self.Ts = float(Ts)
         self.n_revolutions = float(n_revolutions)
-        self.steps_per_revolution = int(round(self.trajectory.period / self.Ts))
+        self.steps_per_revolution = round(self.trajectory.period / self.Ts)
         if abs(self.steps_per_revolution * self.Ts - self.trajectory.period) > 1e-9 * self.trajectory.period:
             raise SosmcError(
                 f"Ts must divide the path period: Ts={self.Ts} s, period={self.trajectory.period} s"
             )
-        self.n_steps = int(round(self.n_revolutions * self.steps_per_revolution))
+        self.n_steps = round(self.n_revolutions * self.steps_per_revolution)
         if self.n_steps < 1:
             raise SosmcError(f"the episode must have at least one step, got n_revolutions={n_revolutions}")
         self.u_max = _check_u_max(u_max)

@@ -87,7 +87,7 @@ def test_reward_is_sum_of_terms_and_tracks_the_metric():
     ctrl = sg.Kelly()
     total = 0.0
     for _ in range(30):
-        obs, reward, term, trunc, info = env.step(ctrl.act(obs))
+        obs, reward, _, _, info = env.step(ctrl.act(obs))
         assert reward == pytest.approx(info["reward/tracking"] + info["reward/control"])
         raw = info["reward/tracking_r"] + info["reward/tracking_phi"]
         assert info["reward/tracking"] == pytest.approx(max(raw, -50.0))
@@ -217,7 +217,7 @@ def test_huge_commands_never_give_nan():
     env = sg.RTRobotEnv(u_max=(1e12, 1e12))
     obs, _ = env.reset()
     for _ in range(400):
-        obs, reward, term, trunc, info = env.step(np.array([1.0, -1.0], dtype=np.float32))
+        obs, reward, term, trunc, _ = env.step(np.array([1.0, -1.0], dtype=np.float32))
         assert np.all(np.isfinite(obs))
         assert np.isfinite(reward)
         if term or trunc:

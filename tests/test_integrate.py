@@ -81,7 +81,7 @@ def test_step_size_control_reacts_to_tolerance():
 def test_nonfinite_state_reports_failure():
     p = sg.PlantParams().as_array()
     x0 = np.array([0.6, 0.2, np.nan, 1.2, 0.0, 0.0])
-    x, _, _, ok = integrate_sample(x0, np.zeros(2), p)
+    _, _, _, ok = integrate_sample(x0, np.zeros(2), p)
     assert not ok
 
 
@@ -90,10 +90,10 @@ def test_nan_in_any_component_is_never_accepted():
     # must see it, so the sample fails instead of returning a NaN state with ok=True
     p = sg.PlantParams(rigid=True).as_array()
     x0 = np.array([0.6, 0.2, 0.0, 0.0, np.nan, 0.0])
-    x, _, _, ok = integrate_sample(x0, np.array([1.0, 1.0]), p)
+    _, _, _, ok = integrate_sample(x0, np.array([1.0, 1.0]), p)
     assert not ok
     env = sg.RTRobotEnv(rigid=True, u_max=(1e300, 1e300))
     env.reset()
-    obs, reward, term, _, info = env.step(np.array([1.0, 1.0]))
+    obs, reward, *_ = env.step(np.array([1.0, 1.0]))
     assert np.all(np.isfinite(obs))
     assert np.isfinite(reward)

@@ -33,7 +33,7 @@ def test_cartesian_derivatives_match_finite_differences(name):
     rng = np.random.default_rng(0)
     t = rng.uniform(0, 2 * path.period, 50)
     eps = 1e-5
-    p, p_dot, p_ddot = path.cartesian(t)
+    _, p_dot, p_ddot = path.cartesian(t)
     pp, pdp, _ = path.cartesian(t + eps)
     pm, pdm, _ = path.cartesian(t - eps)
     np.testing.assert_allclose(p_dot, (pp - pm) / (2 * eps), rtol=1e-6, atol=1e-8)
@@ -46,7 +46,7 @@ def test_polar_derivatives_match_finite_differences(name):
     rng = np.random.default_rng(1)
     t = rng.uniform(0, 2 * path.period, 50)
     eps = 1e-5
-    q, q_dot, q_ddot = path.polar(t)
+    _, q_dot, q_ddot = path.polar(t)
     qp, qdp, _ = path.polar(t + eps)
     qm, qdm, _ = path.polar(t - eps)
     np.testing.assert_allclose(q_dot, (qp - qm) / (2 * eps), rtol=1e-6, atol=1e-8)

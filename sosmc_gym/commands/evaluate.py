@@ -63,8 +63,10 @@ def run(args: argparse.Namespace) -> int:
                         f"tau_m={plant.tau_m:.4g} s{' (rigid)' if plant.rigid else ''}")
     for col in ("policy", "rms_r [m]", "rms_phi [m]", "diverged", "peak |u| [N, N m]"):
         table.add_column(col, justify="left" if col == "policy" else "right")
+    def fmt(v: float | None) -> str:
+        return "-" if v is None else f"{v:.4e}"
+
     for r in rows:
-        fmt = (lambda v: "-" if v is None else f"{v:.4e}")
         div = f"yes, t={r['divergence_time']:.2f} s" if r["diverged"] else "no"
         table.add_row(r["policy"], fmt(r["rms_r"]), fmt(r["rms_phi"]), div,
                       f"{r['peak_u'][0]:.1f}, {r['peak_u'][1]:.1f}")
