@@ -162,3 +162,37 @@ def test_ray_backend_without_ray_says_how_to_install(monkeypatch):
     monkeypatch.setitem(__import__("sys").modules, "ray", None)
     with pytest.raises(ImportError, match=r"pip install 'sosmc-gym\[ray\]'"):
         make_backend("ray")
+
+
+# ---------------------------------------------------------------------------
+# --backend in the leaderboard and the reproduction
+def test_leaderboard_with_ray_backend_agrees_with_local(ray_runtime):
+    from sosmc_gym.leaderboard import run_leaderboard
+
+    specs = [s for s in reference_specs() if s.label in (REFERENCE_LABEL, "Kelly gamma=100", "computed-torque PD")]
+    scenarios = [SCENARIOS["nominal"], SCENARIOS["payload"], SCENARIOS["alpha_0.5"]]
+    local = run_leaderboard(specs, scenarios, jobs=2, backend="local")
+    ray_lb = run_leaderboard(specs, scenarios, jobs=2, backend="ray")
+    assert ray_runtime.is_initialized()
+    assert [(e.policy, e.scenario, e.metrics) for e in ray_lb.episodes] == [
+        (e.policy, e.scenario, e.metrics) for e in local.episodes
+    ]
+    assert [(p.label, p.score, p.rank) for p in ray_lb.scores] == [(p.label, p.score, p.rank) for p in local.scores]
+    ref = next(p for p in ray_lb.scores if p.label == REFERENCE_LABEL)
+    assert ref.score == pytest.approx(1.0)
+
+
+def test_reproduce_with_ray_backend_agrees_with_local(ray_runtime, tmp_path):
+    from sosmc_gym.reproduce import reproduce
+    from sosmc_gym.reproduce.experiments import Grid
+
+    tiny = Grid(name="tiny", alphas=(0.3, 1.0), tau_es=(2.5e-3, 30e-3), tau_ms=(8.816e-3,), horizon_alphas=(1.0,),
+                gammas=(0.0, 100.0), fig5_gammas=(100.0,), alpha_tol=0.1, tau_rel_tol=0.3)  # fmt: skip
+    kw = {"grid": tiny, "revolutions": 0, "workers": 2, "progress": False, "make_figures": False}
+    reproduce(tmp_path / "local", backend="local", **kw)
+    reproduce(tmp_path / "ray", backend="ray", **kw)
+    csvs = sorted(p.name for p in (tmp_path / "local").glob("*.csv"))
+    assert "stability_edges.csv" in csvs
+    assert len(csvs) >= 4
+    for name in csvs:
+        assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "local" / name).read_bytes(), name

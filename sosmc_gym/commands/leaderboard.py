@@ -18,6 +18,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from ..backends import add_backend_arguments
 from ..errors import SosmcError
 from ..scenarios import SCENARIOS, get_scenario
 
@@ -44,7 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ilc-relearn", action="store_true",
                    help="also rank the ILC re-learned on every scenario's own task (a yardstick of what "
                         "repeating the task buys, not a one-shot policy; about 3x the run time)")
-    p.add_argument("--jobs", "-j", type=int, default=2, help="worker processes (1: run in this process)")
+    p.add_argument("--jobs", "-j", type=int, default=2,
+                   help="worker processes, or CPUs of a local Ray runtime (1: run in this process)")
+    add_backend_arguments(p)  # --backend {local,ray}, --address
     p.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -56,6 +59,10 @@ def _command_line(args: argparse.Namespace) -> list[str]:
         cmd += ["--policy", text]
     for name in args.scenario or []:
         cmd += ["--scenario", name]
+    if getattr(args, "backend", "local") != "local":
+        cmd += ["--backend", args.backend]
+    if getattr(args, "address", None):
+        cmd += ["--address", args.address]
     for flag in ("force", "no_agents", "no_ilc", "ilc_relearn", "no_plots", "no_progress"):
         if getattr(args, flag):
             cmd.append("--" + flag.replace("_", "-"))
@@ -100,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
         task = bar.add_task(f"{len(specs)} policies x {n_runs} runs", total=len(specs) * n_runs)
         lb = run_leaderboard(specs, scenarios, jobs=args.jobs, skipped=skipped,
                              progress=lambda done, total: bar.update(task, completed=done, total=total),
-                             argv=_command_line(args))  # fmt: skip
+                             argv=_command_line(args), backend=args.backend, address=args.address)  # fmt: skip
     # Chosen after the run, so that an interrupted run leaves no empty directory behind.
     out_dir = resolve_out_dir(args.out, force=args.force)
     if out_dir != args.out:

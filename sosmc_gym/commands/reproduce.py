@@ -9,6 +9,8 @@ import sys
 from rich.console import Console
 from rich.table import Table
 
+from ..backends import add_backend_arguments
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from ..reproduce import DEFAULT_REVOLUTIONS, GRIDS
@@ -35,7 +37,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="horizon of the extended-horizon experiment in revolutions (metric over the last one); "
         "0 skips it. Figs. 2 to 5 always use the paper's 2 revolutions",
     )
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: the available CPUs)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes, or CPUs of a local Ray runtime (default: the available CPUs)",
+    )
+    add_backend_arguments(p)  # --backend {local,ray}, --address
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--no-batch",
@@ -59,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
         make_figures=not args.no_figures,
         command=command,
         batched=not args.no_batch,
+        backend=args.backend,
+        address=args.address,
     )
     console = Console()
     table = Table(title="Claims of the paper, evaluated from the data (details in report.md)")

@@ -54,12 +54,15 @@ def run_leaderboard(
     progress: Callable[[int, int], None] | None = None,
     argv: Sequence[str] | None = None,
     reference: str = REFERENCE_LABEL,
+    backend: str = "local",
+    address: str | None = None,
 ) -> Leaderboard:
     """Evaluate, score and rank ``policies`` on ``scenarios`` (the whole suite by default).
 
     The reference policy (adaptive SOSMC, gamma = 100) is added if missing: every score is
-    relative to it. See :func:`~sosmc_gym.leaderboard.run.evaluate_all` for ``jobs`` and
-    ``progress``; ``skipped`` (label, reason) records go into the report as they are.
+    relative to it. See :func:`~sosmc_gym.leaderboard.run.evaluate_all` for ``jobs``,
+    ``progress``, ``backend`` and ``address``; ``skipped`` (label, reason) records go into
+    the report as they are.
     """
     scenarios = list(SCENARIOS.values()) if scenarios is None else list(scenarios)
     if not scenarios:
@@ -75,7 +78,7 @@ def run_leaderboard(
             raise SosmcError(f"unknown reference policy {reference!r}")
         policies = ref + policies
     t0 = time.perf_counter()
-    episodes = evaluate_all(policies, scenarios, jobs=jobs, progress=progress)
+    episodes = evaluate_all(policies, scenarios, jobs=jobs, progress=progress, backend=backend, address=address)
     scores = score_episodes(episodes, scenarios, reference)
     wall = time.perf_counter() - t0
     seeds = {entry.name: list(entry.seeds) for entry in scenarios}

@@ -13,11 +13,9 @@ from __future__ import annotations
 import os
 import time
 import traceback
-from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from typing import Any
 
 from ..scenarios import SCENARIOS, AnyScenario, Scenario, expand
@@ -105,26 +103,6 @@ def run_episode(spec: PolicySpec, scenario: Scenario, group: str, keep_series: b
     return Episode(spec.label, scenario.name, group, result.summary(), "", time.perf_counter() - t0, series)
 
 
-#: Thread-count variables set to 1 for the workers (no oversubscription of the cores).
-_THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
-
-
-@contextmanager
-def _single_threaded_children() -> Iterator[None]:
-    """Spawned workers inherit the environment before they import numpy: one BLAS thread each."""
-    saved = {var: os.environ.get(var) for var in _THREAD_VARS}
-    try:
-        for var in _THREAD_VARS:
-            os.environ.setdefault(var, "1")
-        yield
-    finally:
-        for var, value in saved.items():
-            if value is None:
-                os.environ.pop(var, None)
-            else:
-                os.environ[var] = value
-
-
 def _run_task(task: Task) -> Episode:
     return run_episode(*task)
 
@@ -147,6 +125,8 @@ def evaluate_all(
     scenarios: Sequence[AnyScenario] | None = None,
     jobs: int = DEFAULT_JOBS,
     progress: Callable[[int, int], None] | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> list[Episode]:
     """Run every (policy, fixed scenario) episode.
 
@@ -160,6 +140,12 @@ def evaluate_all(
         Worker processes; 1 runs everything in this process. The results do not depend on it.
     progress : callable, optional
         Called as ``progress(done, total)`` after each episode.
+    backend : str
+        ``"local"`` (a process pool of ``jobs`` workers) or ``"ray"`` (Ray tasks; a local Ray
+        runtime with ``jobs`` CPUs, or the cluster at ``address``), see :mod:`sosmc_gym.backends`.
+        The results do not depend on it.
+    address : str, optional
+        Ray cluster to join (``backend="ray"`` only).
 
     Returns
     -------
@@ -178,14 +164,16 @@ def evaluate_all(
     tasks = plan(policies, scenarios)
     total = len(tasks)
     results: list[Episode | None] = [None] * total
-    if jobs == 1 or total <= 1:
+    if backend == "local" and address is None and (jobs == 1 or total <= 1):
         for i, task in enumerate(tasks):
             results[i] = _run_task(task)
             if progress:
                 progress(i + 1, total)
     else:
-        ctx = get_context("spawn")
-        with _single_threaded_children(), ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=ctx) as pool:
+        from ..backends import make_backend
+
+        # spawned, single-threaded workers (LocalBackend), or Ray tasks
+        with make_backend(backend, workers=min(jobs, total) if address is None else None, address=address) as pool:
             # Longest first (learning and network policies), so that no worker is left with a
             # long job at the end; the results go back to plan order.
             order = sorted(range(total), key=lambda i: _COST_RANK.get(tasks[i][0].kind, 2))

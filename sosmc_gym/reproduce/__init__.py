@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -131,6 +130,8 @@ def reproduce(
     make_figures: bool = True,
     command: str | None = None,
     batched: bool = True,
+    backend: str = "local",
+    address: str | None = None,
 ) -> Reproduction:
     """Run every experiment of SPEC section 6, evaluate the claims and write the results.
 
@@ -159,6 +160,12 @@ def reproduce(
         Run the grid in batched environments (:mod:`sosmc_gym.vector_env`, same results to
         round-off, about 10 times less CPU per run); False runs one scalar env per run through
         :func:`~sosmc_gym.evaluate`. Bisections always use the scalar env.
+    backend : str
+        ``"local"`` (a process pool of ``workers``) or ``"ray"`` (Ray tasks: a local Ray runtime
+        with ``workers`` CPUs, or the cluster at ``address``), see :mod:`sosmc_gym.backends`.
+        The results do not depend on it.
+    address : str, optional
+        Ray cluster to join (``backend="ray"`` only).
 
     Returns
     -------
@@ -180,10 +187,20 @@ def reproduce(
     all_specs = [s for specs in specs_by_fig.values() for s in specs]
     n_unique = len(set(all_specs))
     bar = _Progress(progress, n_unique)
-    pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
+    pool = None
+    if workers > 1 or backend != "local" or address is not None:
+        from ..backends import make_backend
+
+        pool = make_backend(backend, workers=workers if address is None else None, address=address)
     try:
         bar.set("reproduce: grid runs")
-        results = run_specs(all_specs, pool, on_done=bar.update, batched=batched, min_chunks=workers)
+        results = run_specs(
+            all_specs,
+            pool,
+            on_done=bar.update,
+            batched=batched,
+            min_chunks=workers if pool is None else pool.parallelism,
+        )
         tables = {fig: [_strip(results[s], fig, "grid") for s in specs] for fig, specs in specs_by_fig.items()}
         tasks = edge_tasks(g, tables)
         bar.add_total(len(tasks))
@@ -230,6 +247,7 @@ def reproduce(
         "grid": g.name,
         "revolutions": int(revolutions),
         "workers": workers,
+        "backend": backend,
         "batched": bool(batched and HAVE_VECTOR_ENV),
         "cpus": default_workers(),
         "n_grid_runs": n_unique,
