@@ -143,7 +143,7 @@ def _run_ray(spec: SweepSpec, out_dir: Path, reference: Any, cpus_per_trial: flo
             param_space={"trial": tune.grid_search([t.to_dict() for t in spec.trials()])},
             tune_config=tune.TuneConfig(metric="score", mode="min", scheduler=sched,
                                         max_concurrent_trials=max_concurrent, trial_name_creator=_trial_name,
-                                        trial_dirname_creator=_trial_name),
+                                        trial_dirname_creator=_trial_name, reuse_actors=True),
             run_config=tune.RunConfig(
                 name=TUNE_NAME, storage_path=storage, verbose=verbose,
                 failure_config=tune.FailureConfig(max_failures=max_failures),
