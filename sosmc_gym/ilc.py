@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from .controllers import AdaptiveSOSMC
+from .controllers.base import command_to_action
 from .core import N_OBS, O_Q_D, O_QBAR, observe_into, step_batch
 from .dynamics import N_STATE, X_PHI, X_R
 from .errors import SosmcError, check_positive
@@ -286,7 +287,7 @@ class ILCPolicy:
         if episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0]):
             self.reset()
         u = self.compute(observation)
-        return np.clip(u / np.asarray(self.controller.u_max), -1.0, 1.0).astype(np.float32), None
+        return command_to_action(u, self.controller.u_max), None
 
     # -- learning --------------------------------------------------------------
     def run_trial(self, env: Any, seed: int | None = 0) -> tuple[Any, np.ndarray]:
@@ -345,7 +346,7 @@ class ILCPolicy:
         for m in range(n):
             o = np.where(alive[:, None], obs, obs[0]) if not alive.all() else obs
             u = ctrl.compute(o) + u_ff[:, m]
-            U = np.clip(u / u_max, -1.0, 1.0).astype(np.float32).astype(np.float64) * u_max
+            U = command_to_action(u, u_max).astype(np.float64) * u_max
             step_batch(X, h, U, P, ref, k, noise, quant, rt.Ts, rt.rtol if rtol is None else rtol, rt.atol,
                        obs, err, nev, status)
             alive &= status == 0

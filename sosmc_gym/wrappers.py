@@ -21,6 +21,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .controllers import AdaptiveSOSMC, ComputedTorquePD, Kelly, ReferenceController, make_controller
+from .controllers.base import command_to_action
 from .core import N_OBS
 from .errors import SosmcError, check_positive
 from .params import THETA_HAT_NOMINAL, PlantParams
@@ -216,7 +217,7 @@ class ResidualAction(gym.Wrapper):
             raise SosmcError(f"action must be 2 finite numbers, got {np.asarray(action).tolist()}")
         u_res = self._scale * np.clip(a, -1.0, 1.0)
         u = self._u_base + u_res
-        inner = np.clip(u / self._u_max, -1.0, 1.0).astype(np.float32)
+        inner = command_to_action(u, self._u_max)
         obs, reward, terminated, truncated, info = self.env.step(inner)
         info = {**info, "u_base": self._u_base.copy(), "u_residual": u_res}
         if terminated or truncated:

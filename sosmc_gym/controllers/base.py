@@ -25,6 +25,23 @@ DEFAULT_U_MAX = (250.0, 1000.0)
 Kernel = Callable[..., None]
 
 
+def command_to_action(u: np.ndarray, u_max: Any) -> np.ndarray:
+    """The action that makes the env apply command ``u``: ``clip(u / u_max, -1, 1)`` as float32.
+
+    Every policy built on a reference controller (the controllers themselves, the residual
+    wrapper's base, ILC, the batched sweeps) goes through this one expression, so that they send
+    the environment bit-identical actions.
+
+    Parameters
+    ----------
+    u : ndarray, shape (..., 2)
+        Command [N, N m].
+    u_max : array_like, shape (2,)
+        Actuator limit [N, N m].
+    """
+    return np.clip(u / np.asarray(u_max), -1.0, 1.0).astype(np.float32)
+
+
 class ReferenceController:
     """Base class of the model-based reference policies.
 
@@ -162,7 +179,7 @@ class ReferenceController:
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Action(s) ``clip(u / u_max, -1, 1)`` as float32 for observation(s) ``obs``."""
         u = self.compute(obs)
-        return np.clip(u / np.asarray(self.u_max), -1.0, 1.0).astype(np.float32)
+        return command_to_action(u, self.u_max)
 
     __call__ = act
 
@@ -179,7 +196,7 @@ class ReferenceController:
         """
         del state, deterministic  # Unused: the controller keeps its own state.
         u = self.compute(observation, episode_start=episode_start)
-        return np.clip(u / np.asarray(self.u_max), -1.0, 1.0).astype(np.float32), None
+        return command_to_action(u, self.u_max), None
 
     # -- internals, for plots -------------------------------------------
     def _view(self, a: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..controllers import make_controller
+from ..controllers.base import command_to_action
 from ..env import RTRobotEnv
 from ..errors import SosmcError
 from ..evaluation import evaluate
@@ -280,7 +281,7 @@ def simulate_batch(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
     for k in range(1, n_steps + 1):
         sosmc_step_batch(np.asarray(obs, dtype=np.float64), state, gains, fresh, env.Ts, u, diag)
         fresh[:] = False
-        a = np.clip(u / u_max, -1.0, 1.0).astype(np.float32)
+        a = command_to_action(u, u_max)
         a[~active] = 0.0  # finished rows: their (auto-reset) episode is not recorded
         obs, _, terminated, truncated, info = env.step(a)
         peak[active] = np.maximum(peak[active], np.abs(info["u"][active]))
