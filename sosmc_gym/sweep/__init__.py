@@ -15,7 +15,7 @@ written as tables and one plot per metric (:mod:`sosmc_gym.sweep.results`).
 Modules: :mod:`~sosmc_gym.sweep.spec` (what to train), :mod:`~sosmc_gym.sweep.trial`
 (one trial), :mod:`~sosmc_gym.sweep.run` (the Ray Tune and local runners),
 :mod:`~sosmc_gym.sweep.stats`, :mod:`~sosmc_gym.sweep.results`. Command line:
-``sosmc-gym sweep`` (see ``docs/readme/ray.md``).
+``sosmc-gym sweep`` (see ``README.md, "Scaling out on Ray"``).
 """
 
 from __future__ import annotations
