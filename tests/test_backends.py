@@ -11,6 +11,7 @@ import math
 from concurrent.futures import as_completed
 
 import pytest
+from conftest import local_ray_runtime
 
 from sosmc_gym.backends import BACKENDS, LocalBackend, make_backend
 from sosmc_gym.errors import SosmcError
@@ -18,20 +19,12 @@ from sosmc_gym.leaderboard.policies import REFERENCE_LABEL, PolicySpec, referenc
 from sosmc_gym.leaderboard.run import run_episode
 from sosmc_gym.scenarios import SCENARIOS, expand
 
-RAY_TEMP = "/tmp/ray_sosmc_tests"
-
 
 @pytest.fixture(scope="module")
 def ray_runtime():
     ray = pytest.importorskip("ray")
-    if ray.is_initialized():  # pragma: no cover - another module's runtime
-        ray.shutdown()
-    ray.init(address="local", num_cpus=2, include_dashboard=False, _temp_dir=RAY_TEMP, log_to_driver=False,
-             configure_logging=False)
-    try:
+    with local_ray_runtime(ray):
         yield ray
-    finally:
-        ray.shutdown()
 
 
 @pytest.fixture(scope="module")

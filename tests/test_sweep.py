@@ -19,13 +19,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import local_ray_runtime
 
 from sosmc_gym.errors import SosmcError
 from sosmc_gym.sweep import SweepSpec, TrialConfig, bootstrap_ci, iqm, summarize
 from sosmc_gym.sweep.results import render_markdown, summarize_groups, trial_record, write_results
 from sosmc_gym.sweep.trial import train_argv
-
-RAY_TEMP = "/tmp/ray_sosmc_tests"
 
 #: PPO settings that make a chunk take well under a second.
 TINY = (("n_steps", 100), ("batch_size", 50), ("n_epochs", 1))
@@ -158,14 +157,8 @@ def ray_runtime():
     ray = pytest.importorskip("ray")
     pytest.importorskip("ray.tune")
     pytest.importorskip("stable_baselines3")
-    if ray.is_initialized():  # pragma: no cover - another module's runtime
-        ray.shutdown()
-    ray.init(address="local", num_cpus=2, include_dashboard=False, _temp_dir=RAY_TEMP, log_to_driver=False,
-             configure_logging=False)
-    try:
+    with local_ray_runtime(ray):
         yield ray
-    finally:
-        ray.shutdown()
 
 
 def _check_complete(report, spec):
