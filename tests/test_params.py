@@ -7,6 +7,7 @@ import pytest
 
 from sosmc_gym import GainParams, MotorParams, PlantParams
 from sosmc_gym.errors import SosmcError
+from sosmc_gym.sim.params import P_D0, P_F_V, P_L_PHI
 
 
 def test_table2_time_constants():
@@ -137,10 +138,16 @@ def test_from_array_round_trip_and_validation():
     bad_rigid[8] = 0.5
     with pytest.raises(ValueError, match=r"0\.0 or 1\.0"):
         PlantParams.from_array(bad_rigid)
-    with pytest.raises(ValueError, match=r"shape \(9,\)"):
-        PlantParams.from_array(np.zeros(8))
+    with pytest.raises(ValueError, match=r"shape \(26,\)"):
+        PlantParams.from_array(np.zeros(9))
     with pytest.raises(TypeError, match="real numbers"):
-        PlantParams.from_array(np.array(["a"] * 9))
+        PlantParams.from_array(np.array(["a"] * 26))
+    # a richer plant (another rotational motor, friction) is a Context, not a PlantParams
+    for j in (P_L_PHI, P_F_V, P_D0 + 1):
+        rich = PlantParams().as_array()
+        rich[j] += 1.0
+        with pytest.raises(ValueError, match=rf"entries \[{j}\].*use a Context"):
+            PlantParams.from_array(rich)
 
 
 def test_huge_theta2_is_a_clear_error_not_an_overflow():

@@ -37,7 +37,34 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from ..errors import SosmcError, check_real
-from .params import DEFAULT_U_MAX, THETA_HAT_NOMINAL, MotorParams, PlantParams
+from .params import (
+    DEFAULT_U_MAX,
+    DEFAULT_V_S,
+    N_PLANT_PARAMS,
+    P_D0,
+    P_D1,
+    P_F_C,
+    P_F_D,
+    P_F_V,
+    P_I_PHI,
+    P_I_R,
+    P_K_M,
+    P_K_M_PHI,
+    P_L,
+    P_L_PHI,
+    P_P_D,
+    P_R,
+    P_R_PHI,
+    P_RIGID,
+    P_THETA1,
+    P_THETA2,
+    P_THETA3,
+    P_V_S,
+    THETA_HAT_NOMINAL,
+    MotorParams,
+    PlantParams,
+    check_rigid,
+)
 from .trajectories import CartesianPath, FigureEight, Lissajous, check_episode_steps
 
 #: Version of the context format (:meth:`Context.to_dict`). Bump it when a feature, a default or a
@@ -162,7 +189,7 @@ class Friction:
 
     F_v: float = 0.0  #: viscous coefficient [N s/m, N m s/rad], >= 0
     F_c: float = 0.0  #: Coulomb level [N, N m], >= 0
-    v_s: float = 1e-3  #: smoothing velocity of the Coulomb term [m/s, rad/s], > 0
+    v_s: float = DEFAULT_V_S  #: smoothing velocity of the Coulomb term [m/s, rad/s], > 0
 
     _FIELD_RULES: ClassVar[dict[str, tuple[str, str]]] = {
         "F_v": ("N s/m or N m s/rad", "nonneg"), "F_c": ("N or N m", "nonneg"), "v_s": ("m/s or rad/s", "pos"),
@@ -332,6 +359,73 @@ PATH_KINDS: dict[str, type[CirclePath] | type[FigureEightPath] | type[LissajousP
     c.kind: c for c in (CirclePath, FigureEightPath, LissajousPath)
 }
 
+
+@dataclass(frozen=True, eq=False)
+class CustomPath:
+    """Any :class:`~sosmc_gym.sim.trajectories.CartesianPath` object as a context's path (kind ``"custom"``).
+
+    For paths the three kinds above cannot express. Such a context simulates like any other, but it has no
+    path features (``features()`` gives only ``path.kind = "custom"``), cannot be stored as JSON and cannot be
+    the base of a :class:`ContextSpace`. Two custom paths are equal when they wrap equal path objects.
+    """
+
+    kind: ClassVar[str] = "custom"
+    path: CartesianPath  #: the path object
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.path, CartesianPath):
+            raise TypeError(f"CustomPath needs a CartesianPath, got {type(self.path).__name__}")
+        check_real("path.period", self.path.period, "s")
+        if not (math.isfinite(self.path.period) and self.path.period > 0):
+            raise SosmcError(f"path.period must be finite and > 0 [s], got path.period={self.path.period!r}")
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, CustomPath) and self.path == other.path
+
+    def __hash__(self) -> int:
+        return hash(("custom", id(self.path)))
+
+    @property
+    def period(self) -> float:
+        """Duration of one revolution of the wrapped path [s]."""
+        return float(self.path.period)
+
+    def trajectory(self) -> CartesianPath:
+        """The wrapped path object."""
+        return self.path
+
+    def r_range(self, duration: float) -> tuple[float, float]:
+        """``[min r_d, max r_d]`` over ``[0, duration]`` [m] from 2**16 + 1 samples, widened by the largest
+        sampled speed times half the sample spacing (an estimate: a custom path gives no speed bound)."""
+        n = 2**16 if duration > 0 else 0
+        t = np.linspace(0.0, duration, n + 1)
+        (x, y), (xd, yd), _ = self.path.cartesian(t)
+        r = np.hypot(x, y)
+        margin = float(np.max(np.hypot(xd, yd))) * (duration / n) / 2.0 if n else 0.0
+        return float(np.min(r)) - margin, float(np.max(r)) + margin
+
+
+def path_spec(path: CartesianPath) -> PathSpec | CustomPath:
+    """The context path of a path object: the circle, figure-eight or Lissajous kind whose
+    ``trajectory()`` equals ``path`` exactly (so the reference table is the same bit for bit), else a
+    :class:`CustomPath`."""
+    if isinstance(path, Lissajous):
+        w_sign = 1 if path.w_x >= 0 else -1
+        candidates: list[Callable[[], PathSpec]] = [
+            lambda: CirclePath(path.x_c, path.y_c, path.a_x, path.period, w_sign, path.p_x),
+            lambda: FigureEightPath(path.x_c, path.y_c, path.a_x, path.a_y, path.period),
+            lambda: LissajousPath(path.x_c, path.y_c, path.a_x, path.a_y, path.w_x, path.w_y, path.p_x, path.p_y,
+                                  path.period),
+        ]  # fmt: skip
+        for make in candidates:
+            try:
+                spec = make()
+            except (SosmcError, TypeError):
+                continue
+            if spec.trajectory() == path:
+                return spec
+    return CustomPath(path)
+
 # --------------------------------------------------------------------------------------------------
 # the context
 # --------------------------------------------------------------------------------------------------
@@ -421,7 +515,7 @@ class Context:
     dq0: tuple[float, float] = (0.0, 0.0)  #: initial offset q(0) - q_d(0) [m, rad]
     q_dot0: tuple[float, float] = (0.0, 0.0)  #: initial velocity [m/s, rad/s]
     theta_hat0: tuple[float, float, float] = THETA_HAT_NOMINAL  #: initial estimate [kg, kg m, kg m^2]
-    path: PathSpec = field(default_factory=CirclePath)  #: desired path
+    path: PathSpec | CustomPath = field(default_factory=CirclePath)  #: desired path
     n_revolutions: float = 2.0  #: episode length [revolutions]
 
     def __post_init__(self) -> None:
@@ -430,10 +524,9 @@ class Context:
         for name, cls in _GROUPS.items():
             if not isinstance(getattr(self, name), cls):
                 raise TypeError(f"{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
-        if not isinstance(self.path, tuple(PATH_KINDS.values())):
-            raise TypeError(
-                f"path must be one of {[c.__name__ for c in PATH_KINDS.values()]}, got {type(self.path).__name__}"
-            )
+        if not isinstance(self.path, (*PATH_KINDS.values(), CustomPath)):
+            names = [c.__name__ for c in (*PATH_KINDS.values(), CustomPath)]
+            raise TypeError(f"path must be one of {names}, got {type(self.path).__name__}")
         for name, (parts, units, rule) in _VECTORS.items():
             value = getattr(self, name)
             if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
@@ -550,6 +643,90 @@ class Context:
         motor = MotorParams(k_m=a.k_m, R=a.R, L=a.L, J_m=a.J_m, i_r=a.i, i_phi=b.i)
         return PlantParams(theta1=self.theta1_total, theta2=self.theta2, theta3=self.theta3, motor=motor, rigid=rigid)
 
+    def plant_vector(self, rigid: bool = False) -> np.ndarray:
+        """The kernels' plant vector (``P_*`` offsets of :mod:`sosmc_gym.sim.params`), shape (N_PLANT_PARAMS,).
+
+        ``theta1 + payload``, both motors, friction and disturbance. With equal motors, no friction and no
+        disturbance it equals ``self.to_plant_params(rigid).as_array()`` exactly.
+        """
+        p = np.zeros(N_PLANT_PARAMS)
+        mr, mp = self.motor_r, self.motor_phi
+        p[P_THETA1], p[P_THETA2], p[P_THETA3] = self.theta1_total, self.theta2, self.theta3
+        p[P_K_M], p[P_R], p[P_L], p[P_I_R], p[P_I_PHI] = mr.k_m, mr.R, mr.L, mr.i, mp.i
+        p[P_RIGID] = 1.0 if check_rigid(rigid) else 0.0
+        p[P_K_M_PHI], p[P_R_PHI], p[P_L_PHI] = mp.k_m, mp.R, mp.L
+        joints = ((self.friction_r, self.disturbance_r), (self.friction_phi, self.disturbance_phi))
+        for j, (fr, di) in enumerate(joints):
+            p[P_F_V + j], p[P_F_C + j], p[P_V_S + j] = fr.F_v, fr.F_c, fr.v_s
+            p[P_D0 + j], p[P_D1 + j], p[P_F_D + j], p[P_P_D + j] = di.d0, di.d1, di.f_d, di.p_d
+        return p
+
+    @property
+    def window_steps(self) -> int:
+        """Samples of the metric window, the last full revolution (SPEC section 7): ``period / Ts`` when ``Ts``
+        divides the period, else ``floor(period / Ts)``; at most :attr:`n_steps`."""
+        period = self.path.period
+        k = round(period / self.Ts)
+        if not abs(k * self.Ts - period) <= 1e-9 * period:
+            k = math.floor(period / self.Ts)
+        return max(1, min(k, self.n_steps))
+
+    @classmethod
+    def from_plant_params(cls, plant: PlantParams, **features: Any) -> Context:
+        """``Context()`` with the plant of ``plant`` (its ``rigid`` flag is not a context feature) and
+        ``features`` replaced."""
+        if not isinstance(plant, PlantParams):
+            raise TypeError(f"plant must be a PlantParams, got {type(plant).__name__}")
+        m = plant.motor
+        ctx = cls(
+            theta1=plant.theta1, theta2=plant.theta2, theta3=plant.theta3,
+            motor_r=JointMotor(i=m.i_r, R=m.R, L=m.L, k_m=m.k_m, J_m=m.J_m),
+            motor_phi=JointMotor(i=m.i_phi, R=m.R, L=m.L, k_m=m.k_m, J_m=m.J_m),
+        )  # fmt: skip
+        return ctx.replace(**features) if features else ctx
+
+    @classmethod
+    def from_env_kwargs(
+        cls,
+        plant: PlantParams | None = None,
+        trajectory: CartesianPath | str | None = None,
+        n_revolutions: float | None = None,
+        Ts: float | None = None,
+        u_max: Any = None,
+        noise_std: Any = None,
+        quantization: Any = None,
+    ) -> Context:
+        """The context of the environments' older keywords (None: the default), e.g. ``RTRobotEnv(plant=...)``.
+
+        ``trajectory`` is a name of :data:`~sosmc_gym.sim.trajectories.TRAJECTORIES` or a path object
+        (:func:`path_spec`); ``noise_std`` is ``(r, phi, r_dot, phi_dot)`` and ``quantization`` ``(r, phi)``.
+        """
+        from .params import check_u_max
+        from .trajectories import make_trajectory
+
+        ctx = cls() if plant is None else cls.from_plant_params(plant)
+        kw: dict[str, Any] = {}
+        if trajectory is not None:
+            obj = make_trajectory(trajectory) if isinstance(trajectory, str) else trajectory
+            if not isinstance(obj, CartesianPath):
+                raise SosmcError(f"trajectory must be a CartesianPath or a name, got {type(trajectory).__name__}")
+            kw["path"] = path_spec(obj)
+        if n_revolutions is not None:
+            kw["n_revolutions"] = n_revolutions
+        if Ts is not None:
+            kw["Ts"] = Ts
+        if u_max is not None:
+            kw["u_max"] = check_u_max(u_max)
+        if noise_std is not None:
+            ns = _numbers("noise_std", noise_std, 4, "m, rad, m/s, rad/s")
+            kw["sensor_r"] = dataclasses.replace(ctx.sensor_r, noise_q=ns[0], noise_q_dot=ns[2])
+            kw["sensor_phi"] = dataclasses.replace(ctx.sensor_phi, noise_q=ns[1], noise_q_dot=ns[3])
+        if quantization is not None:
+            qz = _numbers("quantization", quantization, 2, "m, rad")
+            kw["sensor_r"] = dataclasses.replace(kw.get("sensor_r", ctx.sensor_r), quantization=qz[0])
+            kw["sensor_phi"] = dataclasses.replace(kw.get("sensor_phi", ctx.sensor_phi), quantization=qz[1])
+        return dataclasses.replace(ctx, **kw) if kw else ctx
+
     # ---- alpha shortcut --------------------------------------------------------------------------
 
     @classmethod
@@ -574,7 +751,8 @@ class Context:
                 out.update({f"{f.name}.{p}": v for p, v in zip(_VECTORS[f.name][0], value, strict=True)})
             elif f.name == "path":
                 out["path.kind"] = value.kind
-                out.update({f"path.{g.name}": getattr(value, g.name) for g in fields(value)})
+                if not isinstance(value, CustomPath):  # a custom path has no features of its own
+                    out.update({f"path.{g.name}": getattr(value, g.name) for g in fields(value)})
             else:
                 out[f.name] = value
         return out
@@ -598,7 +776,7 @@ class Context:
         kind = features.get("path.kind", self.path.kind)
         if "path.kind" in features and kind not in PATH_KINDS:
             raise SosmcError(f"path.kind must be one of {sorted(PATH_KINDS)}, got path.kind={kind!r}")
-        valid = feature_names(kind)
+        valid = feature_names(kind) if kind in PATH_KINDS else tuple(self.features())
         unknown = [n for n in features if n not in valid and n not in DERIVED_FEATURES]
         if unknown:
             raise SosmcError(_unknown_message(unknown, valid, kind))
@@ -638,7 +816,15 @@ class Context:
     # ---- JSON --------------------------------------------------------------------------------------
 
     def to_dict(self) -> dict[str, float | int | str]:
-        """``{"context_version": CONTEXT_VERSION, **features()}``: flat, JSON-ready, exact for floats."""
+        """``{"context_version": CONTEXT_VERSION, **features()}``: flat, JSON-ready, exact for floats.
+
+        Raises :class:`SosmcError` for a :class:`CustomPath` (a path object has no JSON form).
+        """
+        if isinstance(self.path, CustomPath):
+            raise SosmcError(
+                f"a context with a custom path ({type(self.path.path).__name__}) cannot be stored as JSON: "
+                f"use a path of kind {sorted(PATH_KINDS)}"
+            )
         return {"context_version": CONTEXT_VERSION, **self.features()}
 
     @classmethod
@@ -679,7 +865,18 @@ class Context:
         return cls.from_dict(_loads(text, "context"))
 
 
-def _path_text(path: PathSpec) -> str:
+def _numbers(name: str, value: Any, n: int, unit: str) -> tuple[float, ...]:
+    """``value`` as ``n`` finite floats >= 0 (noise std, quantization), errors naming ``name``."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise TypeError(f"{name} must be {n} numbers [{unit}], got {name}={value!r}")
+    if len(value) != n:
+        raise SosmcError(f"{name} must be {n} values >= 0 [{unit}], got {name}={value!r}")
+    return tuple(_check_float(f"{name}[{j}]", v, unit, "nonneg") for j, v in enumerate(value))
+
+
+def _path_text(path: PathSpec | CustomPath) -> str:
+    if isinstance(path, CustomPath):
+        return f"path.kind='custom' ({type(path.path).__name__}, period {path.period} s)"
     items = [f"path.kind={path.kind!r}"] + [f"path.{f.name}={getattr(path, f.name)!r}" for f in fields(path)]
     return ", ".join(items)
 
@@ -1261,6 +1458,7 @@ __all__ = [
     "CirclePath",
     "Context",
     "ContextSpace",
+    "CustomPath",
     "DerivedFeature",
     "Disturbance",
     "Feature",
@@ -1273,4 +1471,5 @@ __all__ = [
     "Uniform",
     "feature_info",
     "feature_names",
+    "path_spec",
 ]

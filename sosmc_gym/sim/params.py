@@ -15,9 +15,16 @@ import numpy as np
 
 from ..errors import SosmcError, check_finite, check_positive, check_real
 
-# Index constants of the flat parameter vector built by PlantParams.as_array().
+# Index constants of the flat plant vector (PlantParams.as_array(), Context.plant_vector()).
+# 0..8: the paper's plant (P_K_M, P_R, P_L are the radial joint's motor, and both motors' for PlantParams);
+# 9..11: the rotational joint's motor (SPEC section 7, one motor per joint);
+# pairs (r, phi) from 12: friction F_v, F_c, v_s and the disturbance d0, d1, f_d, p_d (SPEC section 7).
 P_THETA1, P_THETA2, P_THETA3, P_K_M, P_R, P_L, P_I_R, P_I_PHI, P_RIGID = range(9)
-N_PLANT_PARAMS = 9
+P_K_M_PHI, P_R_PHI, P_L_PHI = 9, 10, 11
+P_F_V, P_F_C, P_V_S, P_D0, P_D1, P_F_D, P_P_D = 12, 14, 16, 18, 20, 22, 24
+N_PLANT_PARAMS = 26
+#: Default smoothing velocity of the Coulomb friction term [m/s, rad/s] (SPEC section 7).
+DEFAULT_V_S = 1e-3
 
 #: The controllers' nominal model theta_hat(0) for alpha = 1 (Table 1) [kg, kg m, kg m^2].
 THETA_HAT_NOMINAL = (15.0, 5.0, 25.0 / 3.0)
@@ -158,7 +165,10 @@ class PlantParams:
 
         The vector has no ``J_m`` (the dynamics do not use it): the result has the default
         ``J_m``, so its ``tau_m`` is that of the default rotor inertia. ``p[P_RIGID]`` must be
-        0.0 or 1.0. Raises :class:`SosmcError` for a vector ``PlantParams(...)`` would refuse.
+        0.0 or 1.0. A PlantParams has one motor type and no friction or disturbance, so the
+        rotational motor's entries must equal the radial one's and the friction and disturbance
+        entries must be those of :meth:`as_array` (a richer plant is a
+        :class:`~sosmc_gym.sim.context.Context`). Raises :class:`SosmcError` otherwise.
         """
         a = np.asarray(p)
         if a.dtype.kind not in "fiu":
@@ -173,7 +183,16 @@ class PlantParams:
                 f"the rigid entry (index {P_RIGID}) of a plant vector must be 0.0 or 1.0, got {v[P_RIGID]!r}"
             )
         motor = MotorParams(k_m=v[P_K_M], R=v[P_R], L=v[P_L], i_r=v[P_I_R], i_phi=v[P_I_PHI])
-        return cls(theta1=v[P_THETA1], theta2=v[P_THETA2], theta3=v[P_THETA3], motor=motor, rigid=v[P_RIGID] == 1.0)
+        out = cls(theta1=v[P_THETA1], theta2=v[P_THETA2], theta3=v[P_THETA3], motor=motor, rigid=v[P_RIGID] == 1.0)
+        expected = out.as_array()
+        bad = [j for j in range(P_K_M_PHI, N_PLANT_PARAMS) if v[j] != expected[j]]
+        if bad:
+            raise SosmcError(
+                f"plant vector entries {bad} (per-joint motor, friction or disturbance) are not those of a PlantParams "
+                f"(equal motors, no friction, no disturbance): got {[v[j] for j in bad]}, expected "
+                f"{[float(expected[j]) for j in bad]}; use a Context for such a plant"
+            )
+        return out
 
     @property
     def theta(self) -> np.ndarray:
@@ -205,10 +224,11 @@ class PlantParams:
     def as_array(self) -> np.ndarray:
         """Flat float64 vector for the kernels; indices are the ``P_*`` constants."""
         m = self.motor
-        return np.array(
-            [self.theta1, self.theta2, self.theta3, m.k_m, m.R, m.L, m.i_r, m.i_phi, float(self.rigid)],
-            dtype=np.float64,
-        )
+        p = np.zeros(N_PLANT_PARAMS)
+        p[:P_K_M_PHI] = (self.theta1, self.theta2, self.theta3, m.k_m, m.R, m.L, m.i_r, m.i_phi, float(self.rigid))
+        p[P_K_M_PHI], p[P_R_PHI], p[P_L_PHI] = m.k_m, m.R, m.L
+        p[P_V_S : P_V_S + 2] = DEFAULT_V_S
+        return p
 
     def to_dict(self) -> dict[str, float | bool]:
         """Flat dictionary of every parameter (for result provenance)."""
