@@ -70,6 +70,7 @@ nav:
   - Home: index.md
   - Installation: install.md
   - Environments: environments.md
+  - Contexts: contexts.md
   - Reference controllers: controllers.md
   - The metric: metric.md
   - The leaderboard: leaderboard.md
