@@ -16,6 +16,7 @@ from gymnasium.envs.registration import register, registry
 from .controllers import AdaptiveSOSMC, ComputedTorquePD, Kelly, make_controller
 from .envs.env import RTRobotEnv
 from .envs.evaluation import evaluate
+from .sim.context import Choice, Context, ContextSpace, LogUniform, Uniform
 from .sim.metrics import TrackingResult
 from .sim.params import GainParams, MotorParams, PlantParams
 from .sim.trajectories import Circle, FigureEight, Lissajous
@@ -42,16 +43,21 @@ _register("RTRobotResidual-v0", entry_point="sosmc_gym.envs.wrappers:make_residu
 
 __all__ = [
     "AdaptiveSOSMC",
+    "Choice",
     "Circle",
     "ComputedTorquePD",
+    "Context",
+    "ContextSpace",
     "FigureEight",
     "GainParams",
     "Kelly",
     "Lissajous",
+    "LogUniform",
     "MotorParams",
     "PlantParams",
     "RTRobotEnv",
     "TrackingResult",
+    "Uniform",
     "__version__",
     "evaluate",
     "make_controller",

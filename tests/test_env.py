@@ -331,7 +331,7 @@ def test_step_before_reset():
     ("kwargs", "match"),
     [
         ({"Ts": 0.0}, "Ts"),
-        ({"Ts": 0.003}, "divide"),
+        ({"n_revolutions": 1e-9}, "at least one sample"),
         ({"u_max": (0.0, 10.0)}, r"u_max\[0\]"),
         ({"noise_std": (-1, 0, 0, 0)}, "noise_std"),
         ({"trajectory": "spiral"}, "Available"),
@@ -355,7 +355,7 @@ def test_bad_constructor_arguments(kwargs, match):
         ({"reward_clip": "1"}, ["reward_clip", "'1'"]),
         ({"control_cost_weight": [0.1]}, ["control_cost_weight", "list"]),
         ({"Ts": True}, ["Ts", "bool"]),
-        ({"noise_std": ("0", "0", "0", "0")}, ["noise_std", "real numbers", "m, rad, m/s, rad/s"]),
+        ({"noise_std": ("0", "0", "0", "0")}, ["noise_std", "real number", "m, rad, m/s, rad/s"]),
         ({"quantization": (1j, 0)}, ["quantization", "complex"]),
         ({"rigid": "no"}, ["rigid must be a bool", "'no'"]),
         ({"rigid": 1}, ["rigid must be a bool", "int"]),
@@ -484,5 +484,5 @@ def test_evaluate_matches_env_info_and_accepts_callables():
     res = sg.evaluate(ctrl)
     res2 = sg.evaluate(sg.AdaptiveSOSMC(gamma=10).act)  # a plain callable obs -> action
     assert res.rms_r == res2.rms_r
-    with pytest.raises(TypeError, match="env_kwargs"):
+    with pytest.raises(TypeError, match="together with env"):
         sg.evaluate(ctrl, env=sg.RTRobotEnv(), Ts=0.01)

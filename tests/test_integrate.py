@@ -6,7 +6,7 @@ from scipy.integrate import solve_ivp
 
 import sosmc_gym as sg
 from sosmc_gym.bench.reference_sim import simulate_dop853
-from sosmc_gym.sim.dynamics import plant_rhs
+from sosmc_gym.sim.dynamics import N_COEFFS, plant_rhs
 from sosmc_gym.sim.integrate import DEFAULT_RTOL, bs32_zoh_into, integrate_sample
 
 
@@ -53,9 +53,9 @@ def _one_step_error(h):
     x0 = np.array([0.6, 0.2, 0.3, 1.2, 20.0, 80.0])
     u = np.array([50.0, 200.0])
     x = x0.copy()
-    work = np.empty((7, 8))
+    work = np.empty((7, N_COEFFS))
     # huge tolerances: the first trial step of length h is accepted, so this is one RK3 step
-    _, n_eval, ok = bs32_zoh_into(x, u, p, h, 1e6, 1e6, h, work)
+    _, n_eval, ok = bs32_zoh_into(x, u, p, h, 1e6, 1e6, h, work, 0.0)
     assert ok
     assert n_eval == 4
     ref = solve_ivp(lambda t, y: plant_rhs(t, y, u, p), (0, h), x0, method="DOP853", rtol=1e-13, atol=1e-14)

@@ -21,6 +21,7 @@ from sosmc_gym.controllers import AdaptiveSOSMC
 from sosmc_gym.controllers.laws import D_E, D_THETA_HAT_DOT, N_CTRL_STATE, N_DIAG, N_THETA, S_S, S_THETA_HAT, S_Z
 from sosmc_gym.envs.env import RTRobotEnv
 from sosmc_gym.sim import kernel as K
+from sosmc_gym.sim.context import Context
 from sosmc_gym.sim.params import (
     G_GAMMA,
     G_K_D,
@@ -107,9 +108,28 @@ def test_plant_vector_uses_the_plant_layout() -> None:
     p = PlantParams(theta1=11.0, theta2=2.0, theta3=7.0, rigid=True)
     a = p.as_array()
     assert a.shape == (K.LAYOUTS["plant"][0],)
-    for name, offset, _ in K.LAYOUTS["plant"][1]:
-        expected = float(p.rigid) if name == "rigid" else getattr(p if name.startswith("theta") else p.motor, name)
-        assert a[offset] == expected, name
+    m = p.motor
+    expected = {
+        "theta1": 11.0, "theta2": 2.0, "theta3": 7.0, "k_m": m.k_m, "R": m.R, "L": m.L, "i_r": m.i_r,
+        "i_phi": m.i_phi, "rigid": 1.0, "k_m_phi": m.k_m, "R_phi": m.R, "L_phi": m.L, "F_v": (0.0, 0.0),
+        "F_c": (0.0, 0.0), "v_s": (1e-3, 1e-3), "d0": (0.0, 0.0), "d1": (0.0, 0.0), "f_d": (0.0, 0.0),
+        "p_d": (0.0, 0.0),
+    }  # fmt: skip
+    for name, offset, width in K.LAYOUTS["plant"][1]:
+        assert list(a[offset : offset + width]) == list(np.atleast_1d(expected[name])), name
+    # a context's vector: each feature at its offset
+    ctx = Context().replace(**{
+        "motor_phi.R": 2.0, "motor_phi.L": 5e-3, "motor_phi.k_m": 0.08, "friction_r.F_v": 3.0, "friction_phi.F_c": 0.5,
+        "friction_phi.v_s": 2e-3, "disturbance_r.d0": 1.5, "disturbance_phi.d1": -2.0, "disturbance_phi.f_d": 0.7,
+        "disturbance_r.p_d": 0.3, "payload": 1.0,
+    })  # fmt: skip
+    v = ctx.plant_vector()
+    off = {name: offset for name, offset, _ in K.LAYOUTS["plant"][1]}
+    assert v[off["theta1"]] == 15.51 + 1.0
+    assert (v[off["R_phi"]], v[off["L_phi"]], v[off["k_m_phi"]]) == (2.0, 5e-3, 0.08)
+    assert (v[off["R"]], v[off["L"]]) == (1.6, 4e-3)
+    assert (v[off["F_v"]], v[off["F_c"] + 1], v[off["v_s"] + 1]) == (3.0, 0.5, 2e-3)
+    assert (v[off["d0"]], v[off["d1"] + 1], v[off["f_d"] + 1], v[off["p_d"]]) == (1.5, -2.0, 0.7, 0.3)
 
 
 def test_gain_vector_uses_the_gain_layout() -> None:

@@ -206,7 +206,7 @@ def test_domain_randomization_per_env_plants() -> None:
         obs_v = env.step(act)[0]
         obs_s = scalar.step(act[0])[0]
     np.testing.assert_array_equal(obs_v[0], obs_s)
-    env.reset(options={"plant": env.plant_array * np.array([1.0] * 8 + [0.0])})
+    env.reset(options={"plant": env.plant_array * np.array([1.0] * 8 + [0.0] + [1.0] * 17)})
     np.testing.assert_array_equal(env.plant_array[:, 8], 0.0)
 
 
@@ -260,8 +260,13 @@ def test_bad_input_errors() -> None:
         RTRobotVectorEnv(num_envs=3, plant=[PlantParams()] * 2)
     with pytest.raises(ValueError, match="Available: \\['NextStep', 'SameStep'\\]"):
         RTRobotVectorEnv(num_envs=1, autoreset_mode="Disabled")
-    with pytest.raises(ValueError, match="Ts must divide"):
-        RTRobotVectorEnv(num_envs=1, Ts=0.003)
+    with pytest.raises(ValueError, match=r"Ts must be > 0 \[s\], got Ts=-0.01"):
+        RTRobotVectorEnv(num_envs=1, Ts=-0.01)
+    with pytest.raises(ValueError, match="give either context= or the keywords \\['Ts'\\]"):
+        RTRobotVectorEnv(num_envs=1, context=sosmc_gym.Context(), Ts=0.01)
+    # a period that is not a whole number of samples is a valid task (SPEC section 7): window floor(P / Ts)
+    env = RTRobotVectorEnv(num_envs=1, Ts=0.003)
+    assert (env.n_steps, env.steps_per_revolution) == (1333, 666)
 
 
 def _vec_twins(n: int = 3, **kwargs) -> tuple[RTRobotVectorEnv, RTRobotVectorEnv]:
@@ -459,8 +464,8 @@ def test_gamma_sweep_in_one_batch() -> None:
 
 
 def test_lane_integrator_is_bitwise_the_scalar_one() -> None:
-    """bs32_zoh_rows (SIMD lanes) == bs32_zoh_into row by row, bit for bit, failures included."""
-    from sosmc_gym.sim.dynamics import rhs_coefficients
+    """bs32_zoh_rows (SIMD lanes) == bs32_zoh_into row by row, bit for bit, failures and per-row Ts included."""
+    from sosmc_gym.sim.dynamics import N_COEFFS, rhs_coefficients
     from sosmc_gym.sim.integrate import bs32_zoh_into, bs32_zoh_rows
 
     rng = np.random.default_rng(5)
@@ -473,18 +478,19 @@ def test_lane_integrator_is_bitwise_the_scalar_one() -> None:
     X0[12, 3] = 1e200  # overflows: non-finite stages, the step size collapses (a plant with motors)
     U = rng.uniform(-1.0, 1.0, (n, 2)) * [250.0, 1000.0]
     h0 = rng.uniform(1e-5, 2e-2, n)
-    Cf = np.empty((n, 8))
+    Ts = np.array([(0.01, 0.005, 0.0133)[i % 3] for i in range(n)])  # each row its own sample time
+    Cf = np.empty((n, N_COEFFS))
     for i in range(n):
         rhs_coefficients(P[i], Cf[i])
     Xa, ha = X0.copy(), h0.copy()
     nea, oka = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)
-    work = np.empty((7, 8))
+    work = np.empty((7, N_COEFFS))
     for i in range(n):
-        ha[i], nea[i], oka[i] = bs32_zoh_into(Xa[i], U[i], P[i], 0.01, 5e-5, 1e-8, h0[i], work)
+        ha[i], nea[i], oka[i] = bs32_zoh_into(Xa[i], U[i], P[i], Ts[i], 5e-5, 1e-8, h0[i], work, 0.0)
     Xb, hb = X0.copy(), h0.copy()
     neb, okb = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)
     rows = rng.permutation(n)[: n - 3]  # a subset, in any order
-    bs32_zoh_rows(rows, Xb, U, Cf, 0.01, 5e-5, 1e-8, hb, neb, okb)
+    bs32_zoh_rows(rows, Xb, U, Cf, Ts, 5e-5, 1e-8, hb, neb, okb)
     np.testing.assert_array_equal(Xb[rows], Xa[rows])
     np.testing.assert_array_equal(hb[rows], ha[rows])
     np.testing.assert_array_equal(neb[rows], nea[rows])

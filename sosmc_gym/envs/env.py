@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
@@ -11,11 +11,13 @@ import numpy as np
 from gymnasium import spaces
 
 from ..errors import SosmcError, check_finite, check_positive, check_real
+from ..sim.context import Context, JointMotor
 from ..sim.dynamics import N_STATE, X_F, X_PHI, X_PHI_DOT, X_R, X_R_DOT, X_T
 from ..sim.integrate import DEFAULT_ATOL, DEFAULT_RTOL
 from ..sim.kernel import (
     C_ATOL,
     C_CONTROL_COST_WEIGHT,
+    C_DELAY,
     C_INV_L2,
     C_QUANT,
     C_REWARD_CLIP,
@@ -29,6 +31,7 @@ from ..sim.kernel import (
     F_VALUES,
     F_X,
     H_ERR,
+    H_MEAS,
     H_U,
     H_X,
     I_K,
@@ -47,6 +50,7 @@ from ..sim.kernel import (
     V_Q_D,
     V_QBAR,
     V_U,
+    measure_into,
     observe_into,
     step_single,
 )
@@ -59,12 +63,14 @@ from ..sim.metrics import (
     metric_window,
     window_rms,
 )
-from ..sim.params import DEFAULT_U_MAX, PlantParams, check_rigid, check_u_max
-from ..sim.trajectories import CartesianPath, check_episode_steps, make_trajectory
+from ..sim.params import PlantParams, check_rigid
+from ..sim.trajectories import CartesianPath
 from .checks import check_actions, check_options, check_seed, is_fast_action, real_array, short_repr
 
 #: The keys ``reset(options=...)`` accepts.
-RESET_OPTIONS = ("plant", "q0", "q_dot0")
+RESET_OPTIONS = ("context", "plant", "q0", "q_dot0")
+#: The older keywords of the environments, folded into a :class:`~sosmc_gym.sim.context.Context`.
+CONTEXT_KEYWORDS = ("plant", "trajectory", "n_revolutions", "Ts", "u_max", "noise_std", "quantization")
 #: Attributes of RTRobotEnv that are views of its packed kernel buffers.
 _VIEWS = ("_X", "_h", "_U", "_noise", "_err", "_k", "_nev", "_status", "_hist_x", "_hist_err", "_hist_u")
 
@@ -176,63 +182,36 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __init__(
         self,
-        plant: PlantParams | None = None,
+        plant: PlantParams | Context | None = None,
         rigid: bool | None = None,
-        trajectory: CartesianPath | str = "circle",
-        n_revolutions: float = 2.0,
-        Ts: float = 0.01,
-        u_max: tuple[float, float] = DEFAULT_U_MAX,
-        noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
-        quantization: tuple[float, float] = (0.0, 0.0),
+        trajectory: CartesianPath | str | None = None,
+        n_revolutions: float | None = None,
+        Ts: float | None = None,
+        u_max: tuple[float, float] | None = None,
+        noise_std: tuple[float, float, float, float] | None = None,
+        quantization: tuple[float, float] | None = None,
         rtol: float = DEFAULT_RTOL,
         atol: float = DEFAULT_ATOL,
         reward_length_scale: float = 1e-4,
         reward_clip: float | None = None,
         control_cost_weight: float = 0.0,
         render_mode: str | None = None,
+        context: Context | None = None,
     ) -> None:
-        scalars = (("Ts", Ts, "s"), ("n_revolutions", n_revolutions, "revolutions"), ("rtol", rtol, "1"),
-                   ("atol", atol, "SI"), ("reward_length_scale", reward_length_scale, "m"),
+        if isinstance(plant, Context):  # RTRobotEnv(ctx): the context given positionally
+            if context is not None:
+                raise SosmcError("give the context once: as the first argument or as context=, not both")
+            plant, context = None, plant
+        legacy = {"plant": plant, "trajectory": trajectory, "n_revolutions": n_revolutions, "Ts": Ts,
+                  "u_max": u_max, "noise_std": noise_std, "quantization": quantization}  # fmt: skip
+        ctx = make_context(context, **legacy)
+        scalars = (("rtol", rtol, "1"), ("atol", atol, "SI"), ("reward_length_scale", reward_length_scale, "m"),
                    ("control_cost_weight", control_cost_weight, "1"))  # fmt: skip
         for name, value, unit in scalars:
             check_real(name, value, unit)
         if reward_clip is not None:
             check_real("reward_clip", reward_clip, "1")
-        plant = PlantParams() if plant is None else plant
-        if not isinstance(plant, PlantParams):
-            raise SosmcError(f"plant must be a PlantParams, got {type(plant).__name__}")
-        if rigid is not None:
-            plant = replace(plant, rigid=check_rigid(rigid))
-        self.plant = plant
-        self.trajectory = make_trajectory(trajectory) if isinstance(trajectory, str) else trajectory
-        if not isinstance(self.trajectory, CartesianPath):
-            raise SosmcError(f"trajectory must be a CartesianPath or a name, got {type(trajectory).__name__}")
-        check_positive("Ts", Ts, "s")
-        check_positive("n_revolutions", n_revolutions, "revolutions")
-        self.Ts = float(Ts)
-        self.n_revolutions = float(n_revolutions)
-        # refuse an absurd horizon before any rounding or allocation (it could overflow or exhaust memory)
-        what = f"n_revolutions={n_revolutions} at Ts={self.Ts} s"
-        check_episode_steps(self.n_revolutions * self.trajectory.period / self.Ts, what)
-        self.steps_per_revolution = round(self.trajectory.period / self.Ts)
-        if abs(self.steps_per_revolution * self.Ts - self.trajectory.period) > 1e-9 * self.trajectory.period:
-            raise SosmcError(
-                f"Ts must divide the path period: Ts={self.Ts} s, period={self.trajectory.period} s"
-            )
-        self.n_steps = round(self.n_revolutions * self.steps_per_revolution)
-        if self.n_steps < 1:
-            raise SosmcError(f"the episode must have at least one step, got n_revolutions={n_revolutions}")
-        check_episode_steps(self.n_steps, what)
-        self.u_max = check_u_max(u_max)
-        self._u_max = np.asarray(self.u_max)
-        ns = real_array("noise_std", noise_std, "m, rad, m/s, rad/s")
-        if ns.shape != (4,) or not np.all(np.isfinite(ns)) or np.any(ns < 0):
-            raise SosmcError(f"noise_std must be 4 finite values >= 0 [m, rad, m/s, rad/s], got {noise_std!r}")
-        self.noise_std = tuple(float(v) for v in ns)
-        qz = real_array("quantization", quantization, "m, rad")
-        if qz.shape != (2,) or not np.all(np.isfinite(qz)) or np.any(qz < 0):
-            raise SosmcError(f"quantization must be 2 finite values >= 0 [m, rad], got {quantization!r}")
-        self.quantization = tuple(float(v) for v in qz)
+        self._rigid = (plant.rigid if plant is not None else False) if rigid is None else check_rigid(rigid)
         check_positive("rtol", rtol, "1")
         check_positive("atol", atol, "SI")
         self.rtol = float(rtol)
@@ -267,11 +246,6 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(N_OBS,), dtype=np.float32)
         self.obs_names = OBS_NAMES
         self.obs_units = OBS_UNITS
-
-        self._ref_table = self.trajectory.reference_table(self.Ts, self.n_steps)
-        self._has_noise = any(v > 0 for v in self.noise_std)
-        self._noise_std = np.asarray(self.noise_std)
-        self._quant = np.asarray(self.quantization)
         self._inv_l2 = 1.0 / self.reward_length_scale**2
         self._reward_clip = math.inf if self.reward_clip is None else self.reward_clip
         # kernel buffers (batch of one), packed so that the compiled step takes few arguments
@@ -279,15 +253,35 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         # (layouts: the F_*, I_*, H_* offsets of sosmc_gym.sim.kernel)
         self._fbuf = np.zeros((1, N_FBUF))  # X (6) | h | U (2) | noise (4) | err (2) | info values (8)
         self._ibuf = np.zeros((1, N_IBUF), dtype=np.int64)  # k | n_rhs_evals | status
-        self._hist = np.zeros((1, N_HIST))  # per sample: x (6) | err (2) | u (2, of the sample before)
+        self._hist = np.zeros((1, N_HIST))  # per sample: x (6) | err (2) | u (2, of the sample before) | meas (4)
         self._obs = np.zeros((1, N_OBS), dtype=np.float32)
         self._bind_views()
+        self._apply_context(ctx)
         self._h[0] = self.Ts / 8.0
-        self._cfg = self._kernel_config()
         self._needs_reset = True
         self._done = False
         self._warned_done = False
         self._renderer: Any = None
+
+    def _apply_context(self, ctx: Context, table: np.ndarray | None = None) -> None:
+        """Make ``ctx`` the task of this and later episodes (every setting derived from it; ``table``: its
+        reference table if already built)."""
+        self._context = ctx
+        self._P = ctx.plant_vector(self._rigid)[None, :]
+        self.trajectory = ctx.trajectory()
+        self.Ts = ctx.Ts
+        self.n_revolutions = ctx.n_revolutions
+        self.steps_per_revolution = ctx.window_steps
+        self.n_steps = ctx.n_steps
+        self.u_max = ctx.u_max
+        self.noise_std = ctx.noise_std
+        self.quantization = ctx.quantization
+        self.delay = ctx.delay
+        self._ref_table = reference_table(ctx) if table is None else table
+        self._has_noise = any(v > 0 for v in self.noise_std)
+        self._noise_std = np.asarray(self.noise_std)
+        self._quant = np.asarray(self.quantization)
+        self._cfg = self._kernel_config()
 
     # ------------------------------------------------------------------
     @property
@@ -296,6 +290,30 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         return float(self._k[0]) * self.Ts
 
     # -- read-only accessors (renderers, runners, reference simulations use these, never the buffers) --
+    @property
+    def context(self) -> Context:
+        """The task of the current episode (and of later ones until ``reset(options={"context": ...})``)."""
+        return self._context
+
+    @property
+    def rigid(self) -> bool:
+        """Whether the plant has no motor dynamics (``f = u``)."""
+        return self._rigid
+
+    @property
+    def plant(self) -> PlantParams:
+        """The context's inertial and motor parameters as a :class:`PlantParams` (with :attr:`rigid`).
+
+        Friction, disturbance and the rest of the context are not plant parameters (see :attr:`context`);
+        raises :class:`SosmcError` if the two motors differ (a PlantParams has one motor type).
+        """
+        return self._context.to_plant_params(rigid=self._rigid)
+
+    @property
+    def plant_vector(self) -> np.ndarray:
+        """The plant vector the kernels integrate (``P_*`` offsets, :meth:`Context.plant_vector`), a copy."""
+        return self._P[0].copy()
+
     @property
     def k(self) -> int:
         """Index of the current sample (0 after :meth:`reset`, ``n_steps`` at the horizon)."""
@@ -344,15 +362,17 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         return _read_only(self._hist_u[: self.k])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
-        """Start an episode at ``q(0) = q_d(0)``, ``q_dot(0) = 0``, ``f(0) = 0``.
+        """Start an episode at ``q(0) = q_d(0) + dq0``, ``q_dot(0) = q_dot0``, ``f(0) = 0`` (the context's).
 
         Parameters
         ----------
         seed : int, optional
             Seeds the measurement-noise generator (an int >= 0).
         options : dict, optional
-            Per-episode overrides: ``plant`` (PlantParams), ``q0`` (shape (2,), [m, rad]),
-            ``q_dot0`` (shape (2,), [m/s, rad/s]). Unknown keys raise ValueError.
+            ``context`` (a :class:`~sosmc_gym.sim.context.Context`: the task of this and later episodes),
+            ``plant`` (PlantParams: replaces the context's inertial and motor parameters, kept for later
+            episodes), ``q0`` (shape (2,), [m, rad]) and ``q_dot0`` (shape (2,), [m/s, rad/s]) for this
+            episode. Unknown keys raise ValueError.
 
         Raises
         ------
@@ -362,16 +382,23 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         # validate everything first: a rejected reset changes nothing (not even the generator)
         seed = check_seed(seed)
         options = check_options(options, RESET_OPTIONS)
-        plant = options.get("plant", self.plant)
-        if not isinstance(plant, PlantParams):
-            raise SosmcError(f"options['plant'] must be a PlantParams, got {type(plant).__name__}")
-        ref0 = self._ref_table[0]
-        x0 = np.zeros(N_STATE)
-        x0[X_R:X_PHI + 1] = _vec2("q0", options.get("q0", ref0[0:2]), "m, rad")
-        x0[X_R_DOT:X_R_DOT + 2] = _vec2("q_dot0", options.get("q_dot0", (0.0, 0.0)), "m/s, rad/s")
+        ctx = options.get("context", self._context)
+        if not isinstance(ctx, Context):
+            raise SosmcError(f"options['context'] must be a Context, got {type(ctx).__name__}")
+        if "plant" in options:
+            if not isinstance(options["plant"], PlantParams):
+                raise SosmcError(f"options['plant'] must be a PlantParams, got {type(options['plant']).__name__}")
+            ctx = with_plant(ctx, options["plant"])
+        table = self._ref_table if ctx is self._context else reference_table(ctx)
+        x0 = initial_state(ctx, table[0])
+        if "q0" in options:
+            x0[X_R:X_PHI + 1] = _vec2("q0", options["q0"], "m, rad")
+        if "q_dot0" in options:
+            x0[X_R_DOT:X_R_DOT + 2] = _vec2("q_dot0", options["q_dot0"], "m/s, rad/s")
         super().reset(seed=seed)
-        self.plant = plant
-        self._P = self.plant.as_array()[None, :]
+        if ctx is not self._context:
+            self._apply_context(ctx, table)
+        ref0 = self._ref_table[0]
         self._X[0] = x0
         self._h[0] = self.Ts / 8.0
         self._k[0] = 0
@@ -379,11 +406,11 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         self._U[0] = 0.0
         self._nev[0] = 0  # info["n_rhs_evals"] of the reset sample
         self._draw_noise()
-        st = observe_into(self._X[0], ref0, self._noise[0], self._quant, self._obs[0], self._err[0])
         n = self.n_steps
         self._hist = np.zeros((n + 1, N_HIST))
         self._bind_views()
-        self._cfg = self._kernel_config()
+        measure_into(x0, self._noise[0], self._quant, self._hist[0, H_MEAS : H_MEAS + 4])
+        st = observe_into(self._X[0], ref0, self._noise[0], self._quant, self._obs[0], self._err[0])
         self._hist_x[0] = x0
         self._hist_err[0] = self._err[0]
         self._n_rhs_total = 0
@@ -503,6 +530,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         cfg[C_INV_L2], cfg[C_REWARD_CLIP] = self._inv_l2, self._reward_clip
         cfg[C_CONTROL_COST_WEIGHT] = self.control_cost_weight
         cfg[C_QUANT : C_QUANT + 2] = self.quantization
+        cfg[C_DELAY] = float(self.delay)
         return cfg
 
     # ------------------------------------------------------------------
@@ -516,7 +544,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
             "q_d": q_d.copy(),
             "qbar": q_d - x[X_R : X_PHI + 1],
             "u": self._U[0].copy(),
-            "f": (self._U[0] if self.plant.rigid else x[X_F:X_T + 1]).copy(),
+            "f": (self._U[0] if self._rigid else x[X_F:X_T + 1]).copy(),
             "n_rhs_evals": int(self._nev[0]),
             "diverged": self._status_code != STATUS_OK,
         }
@@ -566,7 +594,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
             "u": u.copy(),
             "err": err.copy(),
         }
-        if self.plant.rigid and k > 0:
+        if self._rigid and k > 0:
             series["f"][1:] = u
         rms_u, peak_u, tv = effort_stats(u, self.Ts)
         return TrackingResult(
@@ -578,6 +606,58 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
             n_rhs_evals=self._n_rhs_total,
             series=series,
         )
+
+
+def make_context(context: Context | None = None, **legacy: Any) -> Context:
+    """The context of the environments' arguments: ``context``, or the older keywords folded into one.
+
+    ``legacy`` holds the keywords of :data:`CONTEXT_KEYWORDS` (None: not given); giving one of them together
+    with ``context`` is an error naming it.
+    """
+    unknown = sorted(set(legacy) - set(CONTEXT_KEYWORDS))
+    if unknown:
+        raise TypeError(f"unknown context keywords {unknown}; valid: {list(CONTEXT_KEYWORDS)}")
+    given = [name for name, value in legacy.items() if value is not None]
+    if context is None:
+        plant = legacy.get("plant")
+        if plant is not None and not isinstance(plant, PlantParams):
+            raise SosmcError(f"plant must be a PlantParams, got {type(plant).__name__}")
+        return Context.from_env_kwargs(**{name: legacy[name] for name in given})
+    if not isinstance(context, Context):
+        raise SosmcError(f"context must be a sosmc_gym.sim.context.Context, got {type(context).__name__}")
+    if given:
+        raise SosmcError(
+            f"give either context= or the keywords {given}, not both: a Context already holds them "
+            "(use context.replace(...) to change a feature)"
+        )
+    return context
+
+
+def reference_table(ctx: Context) -> np.ndarray:
+    """The context's reference at its samples ``k = 0 .. n_steps``, shape (n_steps + 1, 6)."""
+    return ctx.trajectory().reference_table(ctx.Ts, ctx.n_steps)
+
+
+def with_plant(ctx: Context, plant: PlantParams) -> Context:
+    """``ctx`` with the inertial parameters and the (equal) motors of ``plant``; no payload."""
+    m = plant.motor
+    return dataclasses.replace(
+        ctx, theta1=plant.theta1, payload=0.0, theta2=plant.theta2, theta3=plant.theta3,
+        motor_r=JointMotor(i=m.i_r, R=m.R, L=m.L, k_m=m.k_m, J_m=m.J_m),
+        motor_phi=JointMotor(i=m.i_phi, R=m.R, L=m.L, k_m=m.k_m, J_m=m.J_m),
+    )  # fmt: skip
+
+
+def initial_state(ctx: Context, ref0: np.ndarray) -> np.ndarray:
+    """The context's initial plant state ``[q_d(0) + dq0, q_dot0, 0, 0]`` (SPEC sections 1 and 7), shape (6,).
+
+    ``ref0`` is row 0 of the context's reference table (:meth:`CartesianPath.reference_table`).
+    """
+    x0 = np.zeros(N_STATE)
+    x0[X_R] = ref0[0] + ctx.dq0[0]
+    x0[X_PHI] = ref0[1] + ctx.dq0[1]
+    x0[X_R_DOT], x0[X_PHI_DOT] = ctx.q_dot0
+    return x0
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:

@@ -8,17 +8,18 @@ It is the ``vector_entry_point`` of ``RTRobot-v0`` and ``RTRobotRigid-v0``:
 >>> import gymnasium as gym, sosmc_gym
 >>> envs = gym.make_vec("RTRobot-v0", num_envs=64, vectorization_mode="vector_entry_point")
 
-Each row has its own plant parameters (domain randomization in one batch), its own
-adaptive integrator step, its own sample counter and its own noise generator, so a batch
-is, to round-off, ``num_envs`` scalar envs in a :class:`gymnasium.vector.SyncVectorEnv`
-(``tests/test_vector_env.py`` checks observations, rewards, flags and info to 1e-12).
+Each row has its own context (:class:`~sosmc_gym.sim.context.Context`: plant, motors, friction,
+disturbance, sensor, delay, actuator limit, sample time, initial state, path and horizon: domain
+randomization in one batch), its own adaptive integrator step, its own sample counter and its own
+noise generator, so a batch is ``num_envs`` scalar envs with those contexts in a
+:class:`gymnasium.vector.SyncVectorEnv`, bit for bit (``tests/test_vector_env.py`` and
+``tests/test_vector_contexts.py``).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -27,43 +28,57 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..errors import SosmcError
-from ..sim.dynamics import N_STATE, X_F, X_PHI, X_PHI_DOT, X_R, X_R_DOT, X_T
+from ..sim.context import Context
+from ..sim.dynamics import N_STATE, X_F, X_PHI, X_R, X_T
 from ..sim.integrate import DEFAULT_ATOL, DEFAULT_RTOL
 from ..sim.kernel import (
     N_OBS,
     N_OUT,
+    N_REW,
+    N_ROWF,
+    N_ROWI,
     OUT_REWARD,
     OUT_T,
     OUT_TERMINATED,
     OUT_TERMS,
     OUT_TRUNCATED,
     OUT_VALUES,
+    RF_QUANT,
+    RF_U_MAX,
+    RF_X0,
+    RI_DELAY,
+    RI_K0,
+    RI_K1,
+    RI_N_STEPS,
+    RI_REF_OFF,
+    RW_CLIP,
+    RW_CONTROL_COST_WEIGHT,
+    RW_INV_L2,
     V_F,
     V_Q_D,
     V_QBAR,
     V_U,
     coefficients_rows,
-    observe_rows,
     vector_reset,
     vector_step,
 )
 from ..sim.metrics import STATUS_OK, divergence_reason, metric_defined, metric_window, rms_from_sums
-from ..sim.params import DEFAULT_U_MAX, N_PLANT_PARAMS, P_RIGID, PlantParams, check_rigid
+from ..sim.params import N_PLANT_PARAMS, PlantParams, check_rigid
 from ..sim.trajectories import CartesianPath
 from .checks import check_actions, check_options, check_seed, is_fast_action, real_array, short_repr
-from .env import RTRobotEnv
+from .env import RTRobotEnv, initial_state, make_context, reference_table, with_plant
 
 #: ``info`` keys present at every step of every row (the scalar env's per-step info).
 STEP_INFO_KEYS = ("t", "k", "q_d", "qbar", "u", "f", "n_rhs_evals", "diverged")
 #: Reward-term keys (absent on reset rows, as in the scalar env's reset info).
 REWARD_INFO_KEYS = ("reward/tracking_r", "reward/tracking_phi", "reward/tracking", "reward/control")
 #: Settings shared by all rows, taken from a scalar env built with the same arguments.
-_SHARED_ATTRS = (
-    "trajectory", "Ts", "n_revolutions", "steps_per_revolution", "n_steps", "u_max", "noise_std", "quantization",
-    "rtol", "atol", "reward_length_scale", "reward_clip", "control_cost_weight", "obs_names", "obs_units",
-)  # fmt: skip
+_SHARED_ATTRS = ("rtol", "atol", "reward_length_scale", "reward_clip", "control_cost_weight", "obs_names", "obs_units")
+#: Settings of each row's context; the attribute of that name exists while every row agrees (else it raises).
+ROW_ATTRS = ("trajectory", "Ts", "n_revolutions", "steps_per_revolution", "n_steps", "u_max", "noise_std",
+             "quantization", "delay")  # fmt: skip
 #: The keys ``reset(options=...)`` accepts.
-RESET_OPTIONS = ("plant", "q0", "q_dot0", "reset_mask")
+RESET_OPTIONS = ("context", "plant", "q0", "q_dot0", "reset_mask")
 #: Keys present on rows whose episode ended at this step.
 END_INFO_KEYS = ("rms_r", "rms_phi", "divergence_time", "reason", "episode_n_rhs_evals")
 
@@ -101,23 +116,27 @@ class RTRobotVectorEnv(VectorEnv):
     | Parameter | Type | Default | Unit | Description |
     |-----------|------|---------|------|-------------|
     | num_envs | int | 1 | - | number of rows |
-    | plant | PlantParams, list or ndarray | PlantParams() | - | one plant, one per row, or ``(num_envs, 9)`` rows |
+    | context | Context or list | Context() | - | one task for every row, or one per row (any feature may differ) |
+    | plant | PlantParams, list or ndarray | None | - | older form: one plant, one per row, or ``(num_envs, 26)`` rows |
     | rigid | bool or None | None | - | override every row's ``rigid`` |
     | autoreset_mode | str or AutoresetMode | "NextStep" | - | ``"NextStep"`` or ``"SameStep"`` |
     | num_threads | int | 1 | - | integrate in that many row blocks on numba's threads (same results) |
 
     (rows of :meth:`PlantParams.as_array` for the array form), and every other keyword of
-    :class:`~sosmc_gym.RTRobotEnv` (``trajectory``,
-    ``n_revolutions``, ``Ts``, ``u_max``, ``noise_std``, ``quantization``, ``rtol``, ``atol``,
-    ``reward_length_scale``, ``reward_clip``, ``control_cost_weight``), shared by all rows.
-    ``render_mode`` must be None (render a scalar env instead).
+    :class:`~sosmc_gym.RTRobotEnv`: the older context keywords (``trajectory``, ``n_revolutions``, ``Ts``,
+    ``u_max``, ``noise_std``, ``quantization``; not together with ``context``) and ``rtol``, ``atol``,
+    ``reward_length_scale``, ``reward_clip``, ``control_cost_weight``, shared by all rows.
+    ``render_mode`` must be None (render a scalar env instead). While every row has the same value,
+    :data:`ROW_ATTRS` (``Ts``, ``n_steps``, ``trajectory``, ...) are attributes as on the scalar env;
+    when rows differ they raise (read :attr:`contexts`).
 
     ## Reset
 
     ``reset(seed=s)`` seeds row ``i`` with ``s + i`` (a list gives one seed per row), as
-    :class:`~gymnasium.vector.SyncVectorEnv` does. ``options``: ``plant`` (as the constructor's
-    argument; kept for later resets), ``q0`` and ``q_dot0`` (shape (2,) or (num_envs, 2), this
-    reset only) and ``reset_mask`` (bool (num_envs,): reset only those rows).
+    :class:`~gymnasium.vector.SyncVectorEnv` does. ``options``: ``context`` (one Context or one per
+    row; kept for later resets), ``plant`` (as the constructor's argument, applied to the rows'
+    contexts; kept), ``q0`` and ``q_dot0`` (shape (2,) or (num_envs, 2), this reset only) and
+    ``reset_mask`` (bool (num_envs,): reset only those rows; the other rows' contexts stay).
     """
 
     metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
@@ -127,12 +146,12 @@ class RTRobotVectorEnv(VectorEnv):
         num_envs: int = 1,
         plant: PlantParams | Sequence[PlantParams] | np.ndarray | None = None,
         rigid: bool | None = None,
-        trajectory: CartesianPath | str = "circle",
-        n_revolutions: float = 2.0,
-        Ts: float = 0.01,
-        u_max: tuple[float, float] = DEFAULT_U_MAX,
-        noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
-        quantization: tuple[float, float] = (0.0, 0.0),
+        trajectory: CartesianPath | str | None = None,
+        n_revolutions: float | None = None,
+        Ts: float | None = None,
+        u_max: tuple[float, float] | None = None,
+        noise_std: tuple[float, float, float, float] | None = None,
+        quantization: tuple[float, float] | None = None,
         rtol: float = DEFAULT_RTOL,
         atol: float = DEFAULT_ATOL,
         reward_length_scale: float = 1e-4,
@@ -141,6 +160,7 @@ class RTRobotVectorEnv(VectorEnv):
         render_mode: str | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         num_threads: int = 1,
+        context: Context | Sequence[Context] | None = None,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise SosmcError(f"num_envs must be an integer >= 1, got {num_envs!r}")
@@ -160,34 +180,43 @@ class RTRobotVectorEnv(VectorEnv):
             raise SosmcError(f"render_mode must be None for the vector env (got {render_mode!r}); render an RTRobotEnv")
         self.render_mode = None
         self._rigid_override = None if rigid is None else check_rigid(rigid)
+        n = self.num_envs
 
-        # --- shared settings: validated (and derived) by the scalar env itself -------------
+        # --- the rows' contexts, and the shared settings (validated by the scalar env itself) ---------
+        legacy = {"trajectory": trajectory, "n_revolutions": n_revolutions, "Ts": Ts, "u_max": u_max,
+                  "noise_std": noise_std, "quantization": quantization}  # fmt: skip
+        if isinstance(context, Context) or context is None:
+            base = make_context(context, **legacy)
+            contexts = [base] * n
+        else:
+            make_context(Context(), **legacy)  # the older keywords: refused together with a context
+            if any(v is not None for v in legacy.values()):
+                raise SosmcError(
+                    f"give either context= or the keywords {[k for k, v in legacy.items() if v is not None]}, "
+                    "not both: a Context already holds them"
+                )
+            contexts = self._context_rows(context, "context")
+        rigid_rows = np.zeros(n, dtype=np.bool_)
+        if plant is not None:
+            contexts, rigid_rows = self._plant_rows(plant, "plant", contexts)
         proto = RTRobotEnv(
-            trajectory=trajectory, n_revolutions=n_revolutions, Ts=Ts, u_max=u_max, noise_std=noise_std,
-            quantization=quantization, rtol=rtol, atol=atol, reward_length_scale=reward_length_scale,
+            context=contexts[0], rtol=rtol, atol=atol, reward_length_scale=reward_length_scale,
             reward_clip=reward_clip, control_cost_weight=control_cost_weight,
         )  # fmt: skip
         for name in _SHARED_ATTRS:
             setattr(self, name, getattr(proto, name))
-        n = self.num_envs
         self.single_action_space = proto.action_space
         self.single_observation_space = proto.observation_space
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
-        self._ref_table = proto.reference_table.copy()
-        self._u_max = np.asarray(self.u_max)
-        self._k0, self._k1 = metric_window(self.n_steps, self.steps_per_revolution)
-        self._has_noise = any(v > 0 for v in self.noise_std)
-        self._noise_std = np.asarray(self.noise_std)
-        self._quant = np.asarray(self.quantization)
-        self._inv_l2 = 1.0 / self.reward_length_scale**2
-        self._reward_clip = math.inf if self.reward_clip is None else self.reward_clip
+        self._rew = np.empty(N_REW)
+        self._rew[RW_INV_L2] = 1.0 / self.reward_length_scale**2
+        self._rew[RW_CLIP] = math.inf if self.reward_clip is None else self.reward_clip
+        self._rew[RW_CONTROL_COST_WEIGHT] = self.control_cost_weight
 
-        self._P = self._plant_rows(PlantParams() if plant is None else plant, "plant")
-        self._Cf = coefficients_rows(self._P)  # the ODE coefficients, recomputed when _P changes
         # kernel buffers
         self._X = np.zeros((n, N_STATE))
-        self._h = np.full(n, self.Ts / 8.0)
+        self._h = np.zeros(n)
         self._U = np.zeros((n, 2))
         self._k = np.zeros(n, dtype=np.int64)
         self._noise = np.zeros((n, 4))
@@ -198,20 +227,36 @@ class RTRobotVectorEnv(VectorEnv):
         self._win = np.zeros((n, 2))
         self._ep_evals = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=np.bool_)
-        self._no_reset = np.zeros(n, dtype=np.bool_)
         self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(n)]
+        # the rows' settings (their contexts): _set_rows fills them
+        self._contexts: list[Context] = list(contexts)
+        self._rigid = np.zeros(n, dtype=np.bool_)
+        self._P = np.zeros((n, N_PLANT_PARAMS))
+        self._Ts = np.zeros(n)
+        self._rowf = np.zeros((n, N_ROWF))
+        self._rowi = np.zeros((n, N_ROWI), dtype=np.int64)
+        self._noise_std = np.zeros((n, 4))
+        self._meas = np.zeros((n, 1, 4))
+        self._tables: dict[Any, np.ndarray] = {}
+        self._set_rows(np.ones(n, dtype=np.bool_), contexts, rigid_rows)
+        self._h[:] = self._Ts / 8.0
         self._needs_reset = True
 
     # ------------------------------------------------------------------
     @property
+    def contexts(self) -> tuple[Context, ...]:
+        """The rows' contexts (the tasks of their current episodes), one per row."""
+        return tuple(self._contexts)
+
+    @property
     def plant_array(self) -> np.ndarray:
-        """The rows' plant parameter vectors, shape (num_envs, 9) (:meth:`PlantParams.as_array`)."""
+        """The rows' plant vectors, shape (num_envs, N_PLANT_PARAMS) (:meth:`Context.plant_vector`), a copy."""
         return self._P.copy()
 
     @property
     def t(self) -> np.ndarray:
         """Time of each row's current sample [s]."""
-        return self._k * self.Ts
+        return self._k * self._Ts
 
     @property
     def metric_errors(self) -> np.ndarray:
@@ -221,10 +266,38 @@ class RTRobotVectorEnv(VectorEnv):
         """
         return self._err.copy()
 
-    def _plant_rows(self, plant: Any, name: str) -> np.ndarray:
+    def __getattr__(self, name: str) -> Any:
+        # the rows' common settings (ROW_ATTRS) as attributes, as on the scalar env
+        if name in ROW_ATTRS and "_contexts" in self.__dict__:
+            values = [_row_setting(ctx, name) for ctx in self._contexts]
+            if any(v != values[0] for v in values[1:]):
+                rows = [i for i, v in enumerate(values) if v != values[0]]
+                raise SosmcError(
+                    f"the rows differ in {name} (row 0: {values[0]!r}, rows {rows[:5]} differ): "
+                    "read env.contexts for each row's"
+                )
+            return values[0]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def _context_rows(self, context: Any, name: str) -> list[Context]:
+        n = self.num_envs
+        if isinstance(context, Context):
+            return [context] * n
+        if isinstance(context, (Sequence, np.ndarray)) and not isinstance(context, (str, bytes)):
+            rows = list(context)
+            if len(rows) != n or not all(isinstance(c, Context) for c in rows):
+                raise SosmcError(
+                    f"{name} must be a Context or a sequence of num_envs={n} Contexts, got {len(rows)} items of types "
+                    f"{sorted({type(c).__name__ for c in rows})}"
+                )
+            return rows
+        raise SosmcError(f"{name} must be a Context or a sequence of {n} Contexts, got {type(context).__name__}")
+
+    def _plant_rows(self, plant: Any, name: str, contexts: list[Context]) -> tuple[list[Context], np.ndarray]:
+        """The contexts with the plants of ``plant`` applied, and the rows' rigid flags (the older form)."""
         n = self.num_envs
         if isinstance(plant, PlantParams):
-            rows = [plant]
+            rows = [plant] * n
         elif isinstance(plant, np.ndarray):
             P = real_array(name, plant, "PlantParams.as_array() rows")
             if P.shape == (N_PLANT_PARAMS,):
@@ -234,15 +307,14 @@ class RTRobotVectorEnv(VectorEnv):
                     f"{name} as an array must be finite with shape ({n}, {N_PLANT_PARAMS}) "
                     f"(PlantParams.as_array() rows), got shape {P.shape}"
                 )
-            unique, first = np.unique(P, axis=0, return_index=True)
-            for row, i in zip(unique, first, strict=True):  # each distinct row, checked as PlantParams checks it
+            unique, inverse = np.unique(P, axis=0, return_inverse=True)
+            checked = []
+            for j, row in enumerate(unique):  # each distinct row, checked as PlantParams checks it
                 try:
-                    PlantParams.from_array(row)
+                    checked.append(PlantParams.from_array(row))
                 except SosmcError as exc:
-                    raise SosmcError(f"{name} row {int(i)}: {exc}") from None
-            if self._rigid_override is not None:
-                P[:, P_RIGID] = float(self._rigid_override)
-            return np.ascontiguousarray(P)
+                    raise SosmcError(f"{name} row {int(np.flatnonzero(inverse.ravel() == j)[0])}: {exc}") from None
+            rows = [checked[int(j)] for j in inverse.ravel()]
         elif isinstance(plant, Sequence) and all(isinstance(p, PlantParams) for p in plant):
             rows = list(plant)
             if len(rows) != n:
@@ -252,18 +324,59 @@ class RTRobotVectorEnv(VectorEnv):
                 f"{name} must be a PlantParams, a sequence of {n} PlantParams or a ({n}, {N_PLANT_PARAMS}) array, "
                 f"got {type(plant).__name__}"
             )
-        if self._rigid_override is not None:
-            rows = [replace(p, rigid=self._rigid_override) for p in rows]
-        P = np.array([p.as_array() for p in rows], dtype=np.float64)
-        if P.shape[0] == 1:
-            P = np.repeat(P, n, axis=0)
-        return np.ascontiguousarray(P)
+        out = [with_plant(ctx, p) for ctx, p in zip(contexts, rows, strict=True)]
+        return out, np.array([p.rigid for p in rows], dtype=np.bool_)
+
+    def _set_rows(self, mask: np.ndarray, contexts: Sequence[Context], rigid_rows: np.ndarray) -> None:
+        """Give the rows of ``mask`` the contexts ``contexts[i]`` (their settings, tables and rings)."""
+        rigid = rigid_rows if self._rigid_override is None else np.full(self.num_envs, self._rigid_override)
+        old_R = self._meas.shape[1]
+        for i in np.flatnonzero(mask):
+            ctx = contexts[i]
+            self._contexts[i] = ctx
+            self._rigid[i] = rigid[i]
+            self._P[i] = ctx.plant_vector(bool(rigid[i]))
+            self._Ts[i] = ctx.Ts
+            self._noise_std[i] = ctx.noise_std
+            k0, k1 = metric_window(ctx.n_steps, ctx.window_steps)
+            self._rowi[i, RI_N_STEPS], self._rowi[i, RI_K0], self._rowi[i, RI_K1] = ctx.n_steps, k0, k1
+            self._rowi[i, RI_DELAY] = ctx.delay
+        self._Cf = coefficients_rows(self._P)
+        self._has_noise = bool(np.any(self._noise_std > 0))
+        # stacked reference tables: one per distinct (path, Ts, horizon); a table no row uses is dropped
+        keys = [(ctx.path, ctx.Ts, ctx.n_steps) for ctx in self._contexts]
+        tables = {key: self._tables.get(key) for key in dict.fromkeys(keys)}
+        for key, table in tables.items():
+            if table is None:
+                i = keys.index(key)
+                tables[key] = reference_table(self._contexts[i])
+        self._tables = tables
+        offsets, off = {}, 0
+        for key, table in tables.items():
+            offsets[key] = off
+            off += table.shape[0]
+        self._ref = np.ascontiguousarray(np.concatenate(list(tables.values())))
+        for i in range(self.num_envs):
+            ctx = self._contexts[i]
+            self._rowi[i, RI_REF_OFF] = offsets[keys[i]]
+            self._rowf[i, RF_U_MAX : RF_U_MAX + 2] = ctx.u_max
+            self._rowf[i, RF_QUANT : RF_QUANT + 2] = ctx.quantization
+            self._rowf[i, RF_X0 : RF_X0 + N_STATE] = initial_state(ctx, tables[keys[i]][0])
+        # measurement rings: R > every row's delay; rows keep their measurements if R grows
+        R = max(old_R, 1 + max(ctx.delay for ctx in self._contexts))
+        if old_R != R:
+            meas = np.zeros((self.num_envs, R, 4))
+            for i in range(self.num_envs):
+                kk = int(self._k[i])
+                for j in range(max(kk - old_R + 1, 0), kk + 1):
+                    meas[i, j % R] = self._meas[i, j % old_R]
+            self._meas = meas
 
     # ------------------------------------------------------------------
     def reset(
         self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset all rows (or those of ``options["reset_mask"]``) to ``q(0) = q_d(0)``, ``q_dot = f = 0``.
+        """Reset all rows (or those of ``options["reset_mask"]``) to their contexts' initial states.
 
         Parameters
         ----------
@@ -271,8 +384,8 @@ class RTRobotVectorEnv(VectorEnv):
             ``s`` seeds row ``i`` with ``s + i``; a list gives each row's seed; None keeps
             the rows' generators (fresh entropy on the first reset).
         options : dict, optional
-            ``plant``, ``q0``, ``q_dot0``, ``reset_mask`` (see the class docstring). Unknown
-            keys raise ValueError.
+            ``context``, ``plant``, ``q0``, ``q_dot0``, ``reset_mask`` (see the class docstring).
+            Unknown keys raise ValueError.
 
         Returns
         -------
@@ -292,37 +405,44 @@ class RTRobotVectorEnv(VectorEnv):
         else:
             mask = np.ones(n, dtype=np.bool_)
         rngs = None if seed is None else {int(i): seeding.np_random(s)[0] for i, s in self._row_seeds(seed, mask)}
+        contexts = list(self._contexts)
+        if "context" in options:
+            new = self._context_rows(options["context"], "options['context']")
+            contexts = [new[i] if mask[i] else c for i, c in enumerate(contexts)]
+        rigid_rows = self._rigid.copy()
         if "plant" in options:
-            P = self._P.copy()
-            P[mask] = self._plant_rows(options["plant"], "options['plant']")[mask]
-            Cf = coefficients_rows(P)
+            planted, rigid_new = self._plant_rows(options["plant"], "options['plant']", contexts)
+            contexts = [planted[i] if mask[i] else c for i, c in enumerate(contexts)]
+            rigid_rows = np.where(mask, rigid_new, rigid_rows)
         q0 = _rows2("q0", options["q0"], n) if "q0" in options else None
         q_dot0 = _rows2("q_dot0", options["q_dot0"], n) if "q_dot0" in options else None
         # --- commit
         if rngs is not None:
             for i, rng in rngs.items():
                 self._rngs[i] = rng
-        if "plant" in options:
-            self._P[:] = P
-            self._Cf = Cf
+        changed = np.array([c is not o for c, o in zip(contexts, self._contexts, strict=True)]) | (
+            rigid_rows != self._rigid
+        )
+        if changed.any():
+            self._set_rows(changed, contexts, rigid_rows)
         self._draw_noise(mask)
-        vector_reset(
-            mask, self._X, self._h, self._U, self._ref_table, self._k, self._noise, self._quant, self.Ts,
-            self._obs, self._err, self._nev, self._status, self._k0, self._k1, self._win, self._ep_evals,
-        )  # fmt: skip
-        if "q0" in options or "q_dot0" in options:
-            if q0 is not None:
-                self._X[mask, X_R : X_PHI + 1] = q0[mask]
-            if q_dot0 is not None:
-                self._X[mask, X_R_DOT : X_PHI_DOT + 1] = q_dot0[mask]
-            observe_rows(
-                mask, self._X, self._ref_table, self._k, self._noise, self._quant, self._obs, self._err,
-                self._status, self._k0, self._k1, self._win, self._ep_evals,
-            )  # fmt: skip
+        x0 = self._rowf[:, RF_X0 : RF_X0 + N_STATE].copy()
+        if q0 is not None:  # this reset only: the rows' initial state, then the contexts' again
+            self._rowf[mask, RF_X0 : RF_X0 + 2] = q0[mask]
+        if q_dot0 is not None:
+            self._rowf[mask, RF_X0 + 2 : RF_X0 + 4] = q_dot0[mask]
+        self._kernel_reset(mask)
+        self._rowf[:, RF_X0 : RF_X0 + N_STATE] = x0
         self._autoreset[mask] = False
         self._needs_reset = False
         info = self._step_info(mask, np.zeros(n, dtype=np.bool_), None)
         return self._obs.copy(), info
+
+    def _kernel_reset(self, mask: np.ndarray) -> None:
+        vector_reset(
+            mask, self._X, self._h, self._U, self._Ts, self._rowf, self._rowi, self._ref, self._k, self._noise,
+            self._meas, self._obs, self._err, self._nev, self._status, self._win, self._ep_evals,
+        )  # fmt: skip
 
     def _row_seeds(self, seed: Any, mask: np.ndarray) -> list[tuple[int, int | None]]:
         """``(row, seed)`` for the rows of ``mask``: ``seed + row`` for an int, else one entry per row."""
@@ -342,10 +462,11 @@ class RTRobotVectorEnv(VectorEnv):
         return [(int(i), seeds[i]) for i in np.flatnonzero(mask)]
 
     def _draw_noise(self, rows: np.ndarray) -> None:
-        if self._has_noise:  # one draw per row and sample, as each scalar env does
+        if self._has_noise:  # one draw per noisy row and sample, as each scalar env does
             std = self._noise_std
             for i in np.flatnonzero(rows):
-                self._noise[i] = self._rngs[i].normal(0.0, 1.0, 4) * std
+                if std[i].any():
+                    self._noise[i] = self._rngs[i].normal(0.0, 1.0, 4) * std[i]
 
     # ------------------------------------------------------------------
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
@@ -372,10 +493,9 @@ class RTRobotVectorEnv(VectorEnv):
             self._draw_noise(np.ones(n, dtype=np.bool_))
         out = np.empty((n, N_OUT))
         vector_step(
-            a, self._u_max, resetting, self._X, self._h, self._U, self._P, self._ref_table, self._k,
-            self._noise, self._quant, self.Ts, self.rtol, self.atol, self._obs, self._err, self._nev,
-            self._status, self._inv_l2, self._reward_clip, self.control_cost_weight, self._k0, self._k1,
-            self._win, self._ep_evals, self.n_steps, out, self._Cf, self.num_threads,
+            a, resetting, self._X, self._h, self._U, self._Cf, self._Ts, self._rowf, self._rowi, self._ref,
+            self._k, self._noise, self._meas, self._obs, self._err, self._nev, self._status, self._win,
+            self._ep_evals, self.rtol, self.atol, self._rew, out, self.num_threads,
         )  # fmt: skip
         terminated = out[:, OUT_TERMINATED] != 0.0
         truncated = out[:, OUT_TRUNCATED] != 0.0
@@ -391,10 +511,7 @@ class RTRobotVectorEnv(VectorEnv):
             info["final_info"] = info_subset(info, done)
             info["_final_info"] = done.copy()
             self._draw_noise(done)
-            vector_reset(
-                done, self._X, self._h, self._U, self._ref_table, self._k, self._noise, self._quant, self.Ts,
-                self._obs, self._err, self._nev, self._status, self._k0, self._k1, self._win, self._ep_evals,
-            )  # fmt: skip
+            self._kernel_reset(done)
             obs[done] = self._obs[done]
             reset_info = self._step_info(done, np.zeros(n, dtype=np.bool_), None)
             for key in STEP_INFO_KEYS:
@@ -423,13 +540,13 @@ class RTRobotVectorEnv(VectorEnv):
         n = self.num_envs
         if out is None:
             out = np.zeros((n, N_OUT))
-            q_d = self._ref_table[self._k, 0:2]
+            q_d = self._ref[self._rowi[:, RI_REF_OFF] + self._k, 0:2]
             v = OUT_VALUES
             out[:, v + V_Q_D : v + V_Q_D + 2] = q_d
             out[:, v + V_QBAR : v + V_QBAR + 2] = q_d - self._X[:, X_R : X_PHI + 1]
             out[:, v + V_U : v + V_U + 2] = self._U
             out[:, v + V_F : v + V_F + 2] = self._X[:, X_F : X_T + 1]
-            out[:, OUT_T] = self._k * self.Ts
+            out[:, OUT_T] = self._k * self._Ts
             every = reset_rows.copy()
             stepped = None
         else:
@@ -459,11 +576,12 @@ class RTRobotVectorEnv(VectorEnv):
     def _end_info(self, info: dict[str, Any], done: np.ndarray) -> None:
         n = self.num_envs
         diverged = self._status != STATUS_OK
-        complete = done & metric_defined(self._status, self._k, self.n_steps)
-        rms = rms_from_sums(self._win, self._k1 - self._k0)  # the window sums the kernel accumulated
+        complete = done & metric_defined(self._status, self._k, self._rowi[:, RI_N_STEPS])
+        count = (self._rowi[:, RI_K1] - self._rowi[:, RI_K0])[:, None]
+        rms = rms_from_sums(self._win, count)  # the window sums the kernel accumulated
         info["rms_r"] = np.where(complete, rms[:, 0], np.nan)
         info["rms_phi"] = np.where(complete, rms[:, 1], np.nan)
-        info["divergence_time"] = np.where(done & diverged, self._k * self.Ts, np.nan)
+        info["divergence_time"] = np.where(done & diverged, self._k * self._Ts, np.nan)
         reason = np.full(n, None, dtype=object)
         for i in np.flatnonzero(done):
             reason[i] = divergence_reason(int(self._status[i]), int(self._k[i]))
@@ -490,6 +608,15 @@ def info_subset(info: dict[str, Any], rows: np.ndarray) -> dict[str, Any]:
     return out
 
 
+def _row_setting(ctx: Context, name: str) -> Any:
+    """The value of the scalar env's attribute ``name`` (:data:`ROW_ATTRS`) for a row with context ``ctx``."""
+    if name == "trajectory":
+        return ctx.trajectory()
+    if name == "steps_per_revolution":
+        return ctx.window_steps
+    return getattr(ctx, name)
+
+
 def _rows2(name: str, v: Any, n: int) -> np.ndarray:
     a = real_array(name, v, "m, rad" if name == "q0" else "m/s, rad/s")
     if a.shape == (2,):
@@ -507,9 +634,10 @@ def make_vector_env(num_envs: int = 1, **kwargs: Any) -> RTRobotVectorEnv:
     """
     mes = kwargs.pop("max_episode_steps", None)
     env = RTRobotVectorEnv(num_envs=num_envs, **kwargs)
-    if mes is not None and int(mes) != env.n_steps:
+    horizons = sorted({ctx.n_steps for ctx in env.contexts})
+    if mes is not None and [int(mes)] != horizons:
         raise SosmcError(
-            f"max_episode_steps={mes} differs from the env's own horizon n_steps={env.n_steps}; "
+            f"max_episode_steps={mes} differs from the env's own horizon n_steps={horizons}; "
             "set n_revolutions instead"
         )
     return env

@@ -25,12 +25,15 @@ from .._jit import njit, prange
 from .dynamics import (
     C_BEMF_PHI,
     C_BEMF_R,
+    C_EXT,
     C_INV_THETA1,
     C_R_OVER_L,
+    C_R_OVER_L_PHI,
     C_RIGID,
     C_THETA1,
     C_THETA2,
     C_THETA3,
+    N_BASE_COEFFS,
     N_COEFFS,
     N_STATE,
     X_F,
@@ -41,6 +44,7 @@ from .dynamics import (
     X_T,
     rhs_coefficients,
     rhs_values,
+    rhs_values_ext,
 )
 
 #: Default relative tolerance of the step-size control. With it, the benchmark metric is
@@ -88,6 +92,18 @@ def _err_comp(m: float, xi: float, yi: float, ei: float, rtol: float, atol: floa
 
 
 @njit(error_model="numpy", inline="always")
+def _stage(
+    x0: float, x2: float, x3: float, x4: float, x5: float, u0: float, u1: float,
+    c0: float, c1: float, c2: float, c3: float, c4: float, c5: float, c6: float, c7: float, c8: float,
+    ext: bool, ce: np.ndarray, t: float,
+) -> tuple[float, float, float, float, float, float]:  # fmt: skip
+    """One right-hand-side evaluation: :func:`rhs_values_ext` at time ``t`` if ``ext``, else :func:`rhs_values`."""
+    if ext:
+        return rhs_values_ext(x0, x2, x3, x4, x5, u0, u1, ce, t)
+    return rhs_values(x0, x2, x3, x4, x5, u0, u1, c0, c1, c2, c3, c4, c5, c6, c7, c8)
+
+
+@njit(error_model="numpy", inline="always")
 def _bs3_trial(
     x0: float,
     x1: float,
@@ -111,59 +127,40 @@ def _bs3_trial(
     c5: float,
     c6: float,
     c7: float,
+    c8: float,
+    ext: bool,
+    ce: np.ndarray,
+    t: float,
     h: float,
     rtol: float,
     atol: float,
 ) -> tuple[float, float, float, float, float, float, float, float, float, float, float, float, float]:
-    """One trial step of Bogacki-Shampine 3(2) from ``x`` with first stage ``k`` (FSAL).
+    """One trial step of Bogacki-Shampine 3(2) from ``x`` at time ``t`` with first stage ``k`` (FSAL).
 
     Returns the 3rd-order solution ``y`` (6 values), its stage ``f(y)`` (6 values, the next
     first stage) and the error norm. Scalars only, so that the same arithmetic runs in the
-    scalar integrator and, lane by lane, in the batched one.
+    scalar integrator and, lane by lane, in the batched one. ``c0 .. c8`` are the base
+    coefficients; with ``ext`` the stages are :func:`rhs_values_ext` of the whole coefficient
+    vector ``ce`` at their times (``t``, ``t + h/2``, ``t + 3h/4``, ``t + h``), else ``ce`` and ``t``
+    are unused (the batched lanes pass ``ext = False``: the branch folds away and the loop vectorizes).
     """
     # stage 2 (phi, x1, does not enter the ODE: its stage values are not formed)
-    a = rhs_values(
-        x0 + 0.5 * h * k0,
-        x2 + 0.5 * h * k2,
-        x3 + 0.5 * h * k3,
-        x4 + 0.5 * h * k4,
-        x5 + 0.5 * h * k5,
-        u0,
-        u1,
-        c0,
-        c1,
-        c2,
-        c3,
-        c4,
-        c5,
-        c6,
-        c7,
-    )
+    a = _stage(
+        x0 + 0.5 * h * k0, x2 + 0.5 * h * k2, x3 + 0.5 * h * k3, x4 + 0.5 * h * k4, x5 + 0.5 * h * k5, u0, u1,
+        c0, c1, c2, c3, c4, c5, c6, c7, c8, ext, ce, t + 0.5 * h,
+    )  # fmt: skip
     # stage 3
-    b = rhs_values(
-        x0 + 0.75 * h * a[0],
-        x2 + 0.75 * h * a[2],
-        x3 + 0.75 * h * a[3],
-        x4 + 0.75 * h * a[4],
-        x5 + 0.75 * h * a[5],
-        u0,
-        u1,
-        c0,
-        c1,
-        c2,
-        c3,
-        c4,
-        c5,
-        c6,
-        c7,
-    )
+    b = _stage(
+        x0 + 0.75 * h * a[0], x2 + 0.75 * h * a[2], x3 + 0.75 * h * a[3], x4 + 0.75 * h * a[4], x5 + 0.75 * h * a[5],
+        u0, u1, c0, c1, c2, c3, c4, c5, c6, c7, c8, ext, ce, t + 0.75 * h,
+    )  # fmt: skip
     y0 = x0 + h * (2.0 / 9.0 * k0 + 1.0 / 3.0 * a[0] + 4.0 / 9.0 * b[0])
     y1 = x1 + h * (2.0 / 9.0 * k1 + 1.0 / 3.0 * a[1] + 4.0 / 9.0 * b[1])
     y2 = x2 + h * (2.0 / 9.0 * k2 + 1.0 / 3.0 * a[2] + 4.0 / 9.0 * b[2])
     y3 = x3 + h * (2.0 / 9.0 * k3 + 1.0 / 3.0 * a[3] + 4.0 / 9.0 * b[3])
     y4 = x4 + h * (2.0 / 9.0 * k4 + 1.0 / 3.0 * a[4] + 4.0 / 9.0 * b[4])
     y5 = x5 + h * (2.0 / 9.0 * k5 + 1.0 / 3.0 * a[5] + 4.0 / 9.0 * b[5])
-    d = rhs_values(y0, y2, y3, y4, y5, u0, u1, c0, c1, c2, c3, c4, c5, c6, c7)
+    d = _stage(y0, y2, y3, y4, y5, u0, u1, c0, c1, c2, c3, c4, c5, c6, c7, c8, ext, ce, t + h)
     m = 0.0
     m = _err_comp(m, x0, y0, h * (-5.0 / 72.0 * k0 + 1.0 / 12.0 * a[0] + 1.0 / 9.0 * b[0] - 0.125 * d[0]), rtol, atol)
     m = _err_comp(m, x1, y1, h * (-5.0 / 72.0 * k1 + 1.0 / 12.0 * a[1] + 1.0 / 9.0 * b[1] - 0.125 * d[1]), rtol, atol)
@@ -200,6 +197,7 @@ def bs32_zoh_into(
     atol: float,
     h: float,
     work: np.ndarray,
+    t0: float,
 ) -> tuple[float, int, bool]:
     """Advance ``x`` in place over one sample of length ``Ts`` with ``u`` held.
 
@@ -209,16 +207,18 @@ def bs32_zoh_into(
         Plant state at ``t_k``; overwritten with the state at ``t_k + Ts``.
     u : ndarray, shape (2,)
         Command held over the sample [N, N m].
-    p : ndarray, shape (9,)
-        :meth:`PlantParams.as_array`.
+    p : ndarray, shape (N_PLANT_PARAMS,)
+        :meth:`PlantParams.as_array` or :meth:`~sosmc_gym.sim.context.Context.plant_vector`.
     Ts : float
         Sample time [s].
     rtol, atol : float
         Tolerances of the error control.
     h : float
         Proposed first step size [s] (the previous call's ``h_next``).
-    work : ndarray, shape (7, 8)
+    work : ndarray, shape (7, N_COEFFS)
         Scratch space (row 6 receives the ODE coefficients).
+    t0 : float
+        Time of the sample ``t_k`` [s] (the disturbance ``d(t)`` depends on it).
 
     Returns
     -------
@@ -232,17 +232,19 @@ def bs32_zoh_into(
     """
     c = work[6]
     rhs_coefficients(p, c)
-    return _bs32_zoh_coeffs(x, u[0], u[1], c, Ts, rtol, atol, h)
+    return bs32_zoh_coeffs(x, u[0], u[1], c, Ts, rtol, atol, h, t0)
 
 
 @njit(error_model="numpy")
-def _bs32_zoh_coeffs(
-    x: np.ndarray, u0: float, u1: float, c: np.ndarray, Ts: float, rtol: float, atol: float, h: float
+def bs32_zoh_coeffs(
+    x: np.ndarray, u0: float, u1: float, c: np.ndarray, Ts: float, rtol: float, atol: float, h: float, t0: float
 ) -> tuple[float, int, bool]:
+    """:func:`bs32_zoh_into` with the coefficients ``c`` of :func:`~sosmc_gym.sim.dynamics.rhs_coefficients`."""
     c0, c1, c2, c3 = c[C_THETA1], c[C_THETA2], c[C_THETA3], c[C_INV_THETA1]
-    c4, c5, c6, c7 = c[C_R_OVER_L], c[C_BEMF_R], c[C_BEMF_PHI], c[C_RIGID]
+    c4, c5, c6, c7, c8 = c[C_R_OVER_L], c[C_BEMF_R], c[C_BEMF_PHI], c[C_RIGID], c[C_R_OVER_L_PHI]
+    ext = c[C_EXT] != 0.0
     x0, x1, x2, x3, x4, x5 = x[X_R], x[X_PHI], x[X_R_DOT], x[X_PHI_DOT], x[X_F], x[X_T]
-    k = rhs_values(x0, x2, x3, x4, x5, u0, u1, c0, c1, c2, c3, c4, c5, c6, c7)
+    k = _stage(x0, x2, x3, x4, x5, u0, u1, c0, c1, c2, c3, c4, c5, c6, c7, c8, ext, c, t0)
     k0, k1, k2, k3, k4, k5 = k
     t = 0.0
     n_eval = 1
@@ -256,8 +258,8 @@ def _bs32_zoh_coeffs(
         if t + h_try >= Ts * (1.0 - 1e-12):
             h_try = Ts - t
             last = True
-        r = _bs3_trial(x0, x1, x2, x3, x4, x5, k0, k1, k2, k3, k4, k5, u0, u1, c0, c1, c2, c3, c4, c5, c6, c7,
-                       h_try, rtol, atol)  # fmt: skip
+        r = _bs3_trial(x0, x1, x2, x3, x4, x5, k0, k1, k2, k3, k4, k5, u0, u1, c0, c1, c2, c3, c4, c5, c6, c7, c8,
+                       ext, c, t0 + t, h_try, rtol, atol)  # fmt: skip
         n_eval += 3
         accepted, h = _control(r[12], h_try, h, last, Ts)
         if accepted:
@@ -284,7 +286,7 @@ def bs32_zoh_rows(
     X: np.ndarray,
     U: np.ndarray,
     Cf: np.ndarray,
-    Ts: float,
+    Ts: np.ndarray,
     rtol: float,
     atol: float,
     h: np.ndarray,
@@ -307,10 +309,14 @@ def bs32_zoh_rows(
         Plant states; rows ``rows`` are advanced over one sample in place.
     U : ndarray, shape (N, 2)
         Held commands [N, N m].
-    Cf : ndarray, shape (N, 8)
-        ODE coefficients per robot (:func:`~sosmc_gym.sim.dynamics.rhs_coefficients`).
-    Ts, rtol, atol : float
-        Sample time [s] and tolerances.
+    Cf : ndarray, shape (N, N_COEFFS)
+        ODE coefficients per robot (:func:`~sosmc_gym.sim.dynamics.rhs_coefficients`); the robots of
+        ``rows`` must have no friction and no disturbance (``Cf[i, C_EXT] == 0``: the lanes run
+        :func:`~sosmc_gym.sim.dynamics.rhs_values`; the others go through :func:`bs32_zoh_coeffs`).
+    Ts : ndarray, shape (N,)
+        Sample time of each robot [s].
+    rtol, atol : float
+        Tolerances.
     h : ndarray, shape (N,)
         Step proposals [s]; replaced by ``h_next``.
     n_evals : ndarray of int64, shape (N,)
@@ -326,7 +332,9 @@ def bs32_zoh_rows(
         S[(_FC + C_THETA1) * L + ln] = 1.0
         S[(_FC + C_THETA3) * L + ln] = 1.0
         S[(_FC + C_INV_THETA1) * L + ln] = 1.0
-        S[_FH * L + ln] = Ts
+        S[_FH * L + ln] = 1.0
+        S[_FTS * L + ln] = 1.0
+    no_ext = np.zeros(N_COEFFS)  # the lanes' (unused) whole-coefficient argument of _bs3_trial
     lrow = np.full(L, -1, dtype=np.int64)
     n_lanes = lrow.shape[0]  # = L, but a run-time trip count (a constant one is unrolled, not vectorized)
     oX0 = np.uint64((_FX + X_R) * L)
@@ -351,6 +359,8 @@ def bs32_zoh_rows(
     oC5 = np.uint64((_FC + C_BEMF_R) * L)
     oC6 = np.uint64((_FC + C_BEMF_PHI) * L)
     oC7 = np.uint64((_FC + C_RIGID) * L)
+    oC8 = np.uint64((_FC + C_R_OVER_L_PHI) * L)
+    oTS = np.uint64(_FTS * L)
     oT = np.uint64(_FT * L)
     oH = np.uint64(_FH * L)
     oY0 = np.uint64((_FY + X_R) * L)
@@ -372,15 +382,13 @@ def bs32_zoh_rows(
     oEV = np.uint64(_FEV * L)
     oNE = np.uint64(_FNE * L)
     oIT = np.uint64(_FIT * L)
-    h_min = 1e-10 * Ts
-    t_land = Ts * (1.0 - 1e-12)
     max_it = float(MAX_STEPS_PER_SAMPLE)
     M = rows.shape[0]
     nxt = 0
     n_active = 0
     for ln in range(L):
         if nxt < M:
-            _load_lane(ln, rows[nxt], X, U, Cf, h, Ts, S, lrow)
+            _load_lane(ln, rows[nxt], X, U, Cf, h, Ts[rows[nxt]], S, lrow)
             nxt += 1
             n_active += 1
     while n_active > 0:
@@ -389,14 +397,15 @@ def bs32_zoh_rows(
             v = np.uint64(ln)
             tl = S[oT + v]
             hl = S[oH + v]
-            last = tl + hl >= t_land
-            h_try = Ts - tl if last else hl
+            ts = S[oTS + v]
+            last = tl + hl >= ts * (1.0 - 1e-12)
+            h_try = ts - tl if last else hl
             r = _bs3_trial(
                 S[oX0 + v], S[oX1 + v], S[oX2 + v], S[oX3 + v], S[oX4 + v], S[oX5 + v],
                 S[oK0 + v], S[oK1 + v], S[oK2 + v], S[oK3 + v], S[oK4 + v], S[oK5 + v],
                 S[oU0 + v], S[oU1 + v],
                 S[oC0 + v], S[oC1 + v], S[oC2 + v], S[oC3 + v], S[oC4 + v], S[oC5 + v], S[oC6 + v], S[oC7 + v],
-                h_try, rtol, atol,
+                S[oC8 + v], False, no_ext, 0.0, h_try, rtol, atol,
             )  # fmt: skip
             S[oY0 + v] = r[0]
             S[oY1 + v] = r[1]
@@ -421,7 +430,8 @@ def bs32_zoh_rows(
             accepted = S[oERR + v] <= 1.0
             last = S[oLAST + v] != 0.0
             h_try = S[oHT + v]
-            h_new = _next_h(accepted, S[oFAC + v], h_try, S[oH + v], last, Ts)
+            ts = S[oTS + v]
+            h_new = _next_h(accepted, S[oFAC + v], h_try, S[oH + v], last, ts)
             S[oX0 + v] = S[oY0 + v] if accepted else S[oX0 + v]
             S[oX1 + v] = S[oY1 + v] if accepted else S[oX1 + v]
             S[oX2 + v] = S[oY2 + v] if accepted else S[oX2 + v]
@@ -441,7 +451,7 @@ def bs32_zoh_rows(
             it = S[oIT + v] + 1.0
             S[oIT + v] = it
             finished = accepted and last
-            failed = (not accepted and h_new < h_min) or it >= max_it
+            failed = (not accepted and h_new < 1e-10 * ts) or it >= max_it
             S[oEV + v] = 1.0 if finished else (2.0 if failed else 0.0)
             n_ev += 1 if (finished or failed) else 0
         if n_ev == 0:
@@ -458,10 +468,10 @@ def bs32_zoh_rows(
                 h[i] = S[_FH * L + ln]
                 ok[i] = True
             else:
-                h[i] = Ts / 8.0
+                h[i] = S[_FTS * L + ln] / 8.0
                 ok[i] = False
             if nxt < M:
-                _load_lane(ln, rows[nxt], X, U, Cf, h, Ts, S, lrow)
+                _load_lane(ln, rows[nxt], X, U, Cf, h, Ts[rows[nxt]], S, lrow)
                 nxt += 1
             else:
                 lrow[ln] = -1
@@ -475,7 +485,7 @@ def bs32_zoh_rows_parallel(
     X: np.ndarray,
     U: np.ndarray,
     Cf: np.ndarray,
-    Ts: float,
+    Ts: np.ndarray,
     rtol: float,
     atol: float,
     h: np.ndarray,
@@ -494,15 +504,16 @@ def bs32_zoh_rows_parallel(
 
 
 # fields of the lane buffer of bs32_zoh_rows, S[field * LANES + lane]; each follows the previous one
-# the state of the lane's robot: x, first stage k = f(x), held u, ODE coefficients, t, h, n_evals, iterations
+# the state of the lane's robot: x, first stage k = f(x), held u, base ODE coefficients, t, h, n_evals,
+# iterations, sample time
 _FX = 0
 _FK = _FX + N_STATE
 _FU = _FK + N_STATE
 _FC = _FU + 2
-_FT = _FC + N_COEFFS
-_FH, _FNE, _FIT = _FT + 1, _FT + 2, _FT + 3
+_FT = _FC + N_BASE_COEFFS
+_FH, _FNE, _FIT, _FTS = _FT + 1, _FT + 2, _FT + 3, _FT + 4
 # the lane's trial step: y, its stage f(y), error norm, h tried, last-step flag, step factor, event
-_FY = _FIT + 1
+_FY = _FTS + 1
 _FD = _FY + N_STATE
 _FERR = _FD + N_STATE
 _FHT, _FLAST, _FFAC, _FEV = _FERR + 1, _FERR + 2, _FERR + 3, _FERR + 4
@@ -519,17 +530,18 @@ def _load_lane(
         S[(_FX + j) * L + ln] = X[i, j]
     S[_FU * L + ln] = U[i, 0]
     S[(_FU + 1) * L + ln] = U[i, 1]
-    for j in range(N_COEFFS):
+    for j in range(N_BASE_COEFFS):
         S[(_FC + j) * L + ln] = Cf[i, j]
     k = rhs_values(X[i, X_R], X[i, X_R_DOT], X[i, X_PHI_DOT], X[i, X_F], X[i, X_T], U[i, 0], U[i, 1],
                    Cf[i, C_THETA1], Cf[i, C_THETA2], Cf[i, C_THETA3], Cf[i, C_INV_THETA1], Cf[i, C_R_OVER_L],
-                   Cf[i, C_BEMF_R], Cf[i, C_BEMF_PHI], Cf[i, C_RIGID])  # fmt: skip
+                   Cf[i, C_BEMF_R], Cf[i, C_BEMF_PHI], Cf[i, C_RIGID], Cf[i, C_R_OVER_L_PHI])  # fmt: skip
     for j in range(N_STATE):
         S[(_FK + j) * L + ln] = k[j]
     S[_FT * L + ln] = 0.0
     S[_FH * L + ln] = min(h[i], Ts)
     S[_FNE * L + ln] = 1.0
     S[_FIT * L + ln] = 0.0
+    S[_FTS * L + ln] = Ts
     lrow[ln] = i
 
 
@@ -541,6 +553,7 @@ def integrate_sample(
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     h: float | None = None,
+    t0: float = 0.0,
 ) -> tuple[np.ndarray, float, int, bool]:
     """Pure wrapper of :func:`bs32_zoh_into`: returns ``(x_next, h_next, n_rhs_evals, ok)``.
 
@@ -550,18 +563,20 @@ def integrate_sample(
         Plant state at the sample [SI].
     u : ndarray, shape (2,)
         Held command [N, N m].
-    p : ndarray, shape (9,)
-        :meth:`PlantParams.as_array`.
+    p : ndarray, shape (N_PLANT_PARAMS,)
+        :meth:`PlantParams.as_array` or :meth:`~sosmc_gym.sim.context.Context.plant_vector`.
     Ts : float
         Sample time [s].
     rtol, atol : float
         Tolerances.
     h : float or None
         First step proposal [s]; ``Ts / 8`` if None.
+    t0 : float
+        Time of the sample [s] (for the disturbance ``d(t)``).
     """
     x_next = np.array(x, dtype=np.float64)
     work = np.empty((7, N_COEFFS))
     h_next, n_eval, ok = bs32_zoh_into(
-        x_next, np.asarray(u, dtype=np.float64), p, Ts, rtol, atol, Ts / 8.0 if h is None else h, work
+        x_next, np.asarray(u, dtype=np.float64), p, Ts, rtol, atol, Ts / 8.0 if h is None else h, work, t0
     )
     return x_next, h_next, n_eval, ok

@@ -40,20 +40,57 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit
-from .dynamics import N_COEFFS, N_STATE, X_F, X_PHI, X_PHI_DOT, X_R, X_R_DOT, X_T, rhs_coefficients
-from .integrate import bs32_zoh_into, bs32_zoh_rows, bs32_zoh_rows_parallel
+from .dynamics import (
+    C_BEMF_PHI,
+    C_BEMF_R,
+    C_D0,
+    C_D1,
+    C_EXT,
+    C_F_C,
+    C_F_V,
+    C_INV_THETA1,
+    C_P_D,
+    C_R_OVER_L,
+    C_R_OVER_L_PHI,
+    C_RIGID,
+    C_THETA1,
+    C_THETA2,
+    C_THETA3,
+    C_V_S,
+    C_W_D,
+    N_COEFFS,
+    N_STATE,
+    X_F,
+    X_PHI,
+    X_PHI_DOT,
+    X_R,
+    X_R_DOT,
+    X_T,
+    rhs_coefficients,
+)
+from .integrate import bs32_zoh_coeffs, bs32_zoh_into, bs32_zoh_rows, bs32_zoh_rows_parallel
 from .metrics import STATUS_NONFINITE, STATUS_OK, accumulate_window, tracking_errors_into
 from .params import (
     N_PLANT_PARAMS,
+    P_D0,
+    P_D1,
+    P_F_C,
+    P_F_D,
+    P_F_V,
     P_I_PHI,
     P_I_R,
     P_K_M,
+    P_K_M_PHI,
     P_L,
+    P_L_PHI,
+    P_P_D,
     P_R,
+    P_R_PHI,
     P_RIGID,
     P_THETA1,
     P_THETA2,
     P_THETA3,
+    P_V_S,
 )
 
 OBS_NAMES = (
@@ -72,12 +109,21 @@ N_FBUF = 23
 # ibuf, int64, shape (1, N_IBUF): the integer arrays of step_batch for row 0.
 I_K, I_N_EVALS, I_STATUS = 0, 1, 2
 N_IBUF = 3
-# hist, shape (K + 1, N_HIST): per sample k, the state and the metric's errors at k and the command of sample k.
-H_X, H_ERR, H_U = 0, 6, 8
-N_HIST = 10
+# hist, shape (K + 1, N_HIST): per sample k, the state and the metric's errors at k, the command of sample k and
+# the measurement taken at k (what a delayed observation reads back).
+H_X, H_ERR, H_U, H_MEAS = 0, 6, 8, 10
+N_HIST = 14
 # cfg, shape (N_CFG,): the settings step_single reads.
 C_U_MAX, C_TS, C_RTOL, C_ATOL, C_INV_L2, C_REWARD_CLIP, C_CONTROL_COST_WEIGHT, C_QUANT = 0, 2, 3, 4, 5, 6, 7, 8
-N_CFG = 10
+C_DELAY = 10
+N_CFG = 11
+# rowf, shape (N, N_ROWF): the batched env's per-row float settings (its context).
+RF_U_MAX, RF_QUANT, RF_X0 = 0, 2, 4
+N_ROWF = 10
+# rowi, int64, shape (N, N_ROWI): the batched env's per-row integer settings (its context): the horizon, the
+# metric window [k0, k1), the measurement delay and the row's offset into the stacked reference tables.
+RI_N_STEPS, RI_K0, RI_K1, RI_DELAY, RI_REF_OFF = 0, 1, 2, 3, 4
+N_ROWI = 5
 # info values, shape (N_VALUES,): fbuf[0, F_VALUES:] and the OUT_VALUES columns of vector_step's out.
 V_Q_D, V_QBAR, V_U, V_F = 0, 2, 4, 6
 N_VALUES = 8
@@ -86,6 +132,9 @@ OUT_REWARD, OUT_TERMS, OUT_VALUES, OUT_T, OUT_TERMINATED, OUT_TRUNCATED = 0, 1, 
 N_OUT = 16
 #: Reward terms in the OUT_TERMS columns, as negated costs (the ``info["reward/..."]`` values).
 N_TERMS = 4
+# reward settings of vector_step, shape (N_REW,)
+RW_INV_L2, RW_CLIP, RW_CONTROL_COST_WEIGHT = 0, 1, 2
+N_REW = 3
 
 #: Every packed layout: name -> (length, ((field, offset, width), ...)), fields in order;
 #: ``tests/test_kernel_layouts.py`` checks that they are distinct, contiguous and cover the length.
@@ -99,12 +148,19 @@ LAYOUTS: dict[str, tuple[int, tuple[tuple[str, int, int], ...]]] = {
         ("values", F_VALUES, N_VALUES),
     )),
     "ibuf": (N_IBUF, (("k", I_K, 1), ("n_evals", I_N_EVALS, 1), ("status", I_STATUS, 1))),
-    "hist": (N_HIST, (("x", H_X, N_STATE), ("err", H_ERR, 2), ("u", H_U, 2))),
+    "hist": (N_HIST, (("x", H_X, N_STATE), ("err", H_ERR, 2), ("u", H_U, 2), ("meas", H_MEAS, 4))),
     "cfg": (N_CFG, (
         ("u_max", C_U_MAX, 2), ("Ts", C_TS, 1), ("rtol", C_RTOL, 1), ("atol", C_ATOL, 1), ("inv_l2", C_INV_L2, 1),
         ("reward_clip", C_REWARD_CLIP, 1), ("control_cost_weight", C_CONTROL_COST_WEIGHT, 1),
-        ("quantization", C_QUANT, 2),
+        ("quantization", C_QUANT, 2), ("delay", C_DELAY, 1),
     )),
+    "rowf": (N_ROWF, (("u_max", RF_U_MAX, 2), ("quantization", RF_QUANT, 2), ("x0", RF_X0, N_STATE))),
+    "rowi": (N_ROWI, (
+        ("n_steps", RI_N_STEPS, 1), ("k0", RI_K0, 1), ("k1", RI_K1, 1), ("delay", RI_DELAY, 1),
+        ("ref_off", RI_REF_OFF, 1),
+    )),
+    "rew": (N_REW, (("inv_l2", RW_INV_L2, 1), ("reward_clip", RW_CLIP, 1),
+                    ("control_cost_weight", RW_CONTROL_COST_WEIGHT, 1))),
     "values": (N_VALUES, (("q_d", V_Q_D, 2), ("qbar", V_QBAR, 2), ("u", V_U, 2), ("f", V_F, 2))),
     "out": (N_OUT, (
         ("reward", OUT_REWARD, 1), ("terms", OUT_TERMS, N_TERMS), ("values", OUT_VALUES, N_VALUES),
@@ -113,6 +169,14 @@ LAYOUTS: dict[str, tuple[int, tuple[tuple[str, int, int], ...]]] = {
     "plant": (N_PLANT_PARAMS, (
         ("theta1", P_THETA1, 1), ("theta2", P_THETA2, 1), ("theta3", P_THETA3, 1), ("k_m", P_K_M, 1),
         ("R", P_R, 1), ("L", P_L, 1), ("i_r", P_I_R, 1), ("i_phi", P_I_PHI, 1), ("rigid", P_RIGID, 1),
+        ("k_m_phi", P_K_M_PHI, 1), ("R_phi", P_R_PHI, 1), ("L_phi", P_L_PHI, 1), ("F_v", P_F_V, 2),
+        ("F_c", P_F_C, 2), ("v_s", P_V_S, 2), ("d0", P_D0, 2), ("d1", P_D1, 2), ("f_d", P_F_D, 2), ("p_d", P_P_D, 2),
+    )),
+    "coeffs": (N_COEFFS, (
+        ("theta1", C_THETA1, 1), ("theta2", C_THETA2, 1), ("theta3", C_THETA3, 1), ("inv_theta1", C_INV_THETA1, 1),
+        ("R_over_L", C_R_OVER_L, 1), ("bemf_r", C_BEMF_R, 1), ("bemf_phi", C_BEMF_PHI, 1), ("rigid", C_RIGID, 1),
+        ("R_over_L_phi", C_R_OVER_L_PHI, 1), ("F_v", C_F_V, 2), ("F_c", C_F_C, 2), ("v_s", C_V_S, 2),
+        ("d0", C_D0, 2), ("d1", C_D1, 2), ("w_d", C_W_D, 2), ("p_d", C_P_D, 2), ("ext", C_EXT, 1),
     )),
     "state": (N_STATE, (
         ("r", X_R, 1), ("phi", X_PHI, 1), ("r_dot", X_R_DOT, 1), ("phi_dot", X_PHI_DOT, 1), ("F", X_F, 1),
@@ -130,11 +194,53 @@ def _clip32(v: float) -> float:
     return min(OBS_BOUND, max(-OBS_BOUND, v))
 
 
+
+@njit
+def measure(x: np.ndarray, noise: np.ndarray, quant: np.ndarray) -> tuple[float, float, float, float]:
+    """The measurement ``r, phi, r_dot, phi_dot`` of the state ``x`` when it is taken (SPEC section 7).
+
+    Noise is added to all four, then the positions are rounded to the encoder resolution ``quant``
+    (0: none). Float64: a delayed observation reads back exactly what was measured.
+    """
+    m0 = x[X_R] + noise[0]
+    m1 = x[X_PHI] + noise[1]
+    if quant[0] > 0.0:
+        m0 = np.round(m0 / quant[0]) * quant[0]
+    if quant[1] > 0.0:
+        m1 = np.round(m1 / quant[1]) * quant[1]
+    return m0, m1, x[X_R_DOT] + noise[2], x[X_PHI_DOT] + noise[3]
+
+
+@njit
+def measure_into(x: np.ndarray, noise: np.ndarray, quant: np.ndarray, m: np.ndarray) -> None:
+    """:func:`measure` written into ``m`` (4,)."""
+    m[0], m[1], m[2], m[3] = measure(x, noise, quant)
+
+
+@njit
+def observation_into(m: np.ndarray, ref: np.ndarray, obs: np.ndarray) -> None:
+    """The observation (``O_*`` layout) from a measurement ``m`` (4,) and the reference row ``ref`` (6,).
+
+    ``q, q_dot`` and the errors ``qbar = q_d - q``, ``qbar_dot`` use the measurement; ``q_d, q_dot_d,
+    q_ddot_d`` are the reference of the current sample (known in advance: never delayed).
+    """
+    obs[O_R] = _clip32(m[0])
+    obs[O_PHI] = _clip32(m[1])
+    obs[O_R_DOT] = _clip32(m[2])
+    obs[O_PHI_DOT] = _clip32(m[3])
+    for j in range(6):  # q_d, q_dot_d, q_ddot_d: the reference-table row
+        obs[O_Q_D + j] = ref[j]
+    obs[O_QBAR] = _clip32(ref[0] - m[0])
+    obs[O_QBAR + 1] = _clip32(ref[1] - m[1])
+    obs[O_QBAR_DOT] = _clip32(ref[2] - m[2])
+    obs[O_QBAR_DOT + 1] = _clip32(ref[3] - m[3])
+
+
 @njit
 def observe_into(
     x: np.ndarray, ref: np.ndarray, noise: np.ndarray, quant: np.ndarray, obs: np.ndarray, err: np.ndarray
 ) -> int:
-    """Measurement, metric errors and divergence status at one sample.
+    """Measurement (undelayed), metric errors and divergence status at one sample.
 
     Parameters
     ----------
@@ -156,25 +262,39 @@ def observe_into(
     int
         A ``STATUS_*`` code (:func:`~sosmc_gym.sim.metrics.tracking_errors_into`).
     """
-    m0 = x[X_R] + noise[0]
-    m1 = x[X_PHI] + noise[1]
-    if quant[0] > 0.0:
-        m0 = np.round(m0 / quant[0]) * quant[0]
-    if quant[1] > 0.0:
-        m1 = np.round(m1 / quant[1]) * quant[1]
-    m2 = x[X_R_DOT] + noise[2]
-    m3 = x[X_PHI_DOT] + noise[3]
-    obs[O_R] = _clip32(m0)
-    obs[O_PHI] = _clip32(m1)
-    obs[O_R_DOT] = _clip32(m2)
-    obs[O_PHI_DOT] = _clip32(m3)
-    for j in range(6):  # q_d, q_dot_d, q_ddot_d: the reference-table row
-        obs[O_Q_D + j] = ref[j]
-    obs[O_QBAR] = _clip32(ref[0] - m0)
-    obs[O_QBAR + 1] = _clip32(ref[1] - m1)
-    obs[O_QBAR_DOT] = _clip32(ref[2] - m2)
-    obs[O_QBAR_DOT + 1] = _clip32(ref[3] - m3)
+    m = np.empty(4)
+    measure_into(x, noise, quant, m)
+    observation_into(m, ref, obs)
     return tracking_errors_into(x, ref, err)
+
+
+@njit
+def _observe_delayed(
+    x: np.ndarray, ref: np.ndarray, noise: np.ndarray, quant: np.ndarray, obs: np.ndarray, err: np.ndarray,
+    mbuf: np.ndarray, kk: int, delay: int,
+) -> int:  # fmt: skip
+    """:func:`observe_into` at sample ``kk`` with a measurement delay of ``delay`` samples.
+
+    The measurement of sample ``kk`` is stored in ``mbuf[kk % R]`` (``R = mbuf.shape[0] > delay``: a ring of the
+    last ``R`` measurements, or the whole history) and the observation uses that of sample
+    ``max(kk - delay, 0)``, ``mbuf[max(kk - delay, 0) % R]`` (SPEC section 7).
+    """
+    R = mbuf.shape[0]
+    measure_into(x, noise, quant, mbuf[kk % R])
+    kd = kk - delay
+    if kd < 0:
+        kd = 0
+    observation_into(mbuf[kd % R], ref, obs)
+    return tracking_errors_into(x, ref, err)
+
+
+@njit
+def _integrate_row(
+    i: int, X: np.ndarray, h: np.ndarray, U: np.ndarray, Cf: np.ndarray, Ts: float, rtol: float, atol: float,
+    t0: float,
+) -> tuple[float, int, bool]:  # fmt: skip
+    """One sample of row ``i`` with the scalar integrator (its coefficients ``Cf[i]``, from time ``t0``)."""
+    return bs32_zoh_coeffs(X[i], U[i, 0], U[i, 1], Cf[i], Ts, rtol, atol, h[i], t0)
 
 
 @njit
@@ -183,8 +303,8 @@ def _finish_row(
     X: np.ndarray,
     h: np.ndarray,
     U: np.ndarray,
-    P: np.ndarray,
-    ref_table: np.ndarray,
+    rigid: float,
+    ref: np.ndarray,
     k: np.ndarray,
     noise: np.ndarray,
     quant: np.ndarray,
@@ -195,42 +315,25 @@ def _finish_row(
     h_next: float,
     ne: int,
     ok: bool,
+    mbuf: np.ndarray,
+    delay: int,
 ) -> None:
-    """After the integration of row ``i``: rigid ``f = u``, counters, observation, status."""
-    if P[i, P_RIGID] != 0.0:  # rigid: the delivered force/torque is the command
+    """After the integration of row ``i``: rigid ``f = u``, counters, observation, status.
+
+    ``ref`` is the row's reference table (sample ``k`` at ``ref[k]``); ``mbuf``/``delay`` as in
+    :func:`_observe_delayed`.
+    """
+    if rigid != 0.0:  # rigid: the delivered force/torque is the command
         X[i, X_F] = U[i, 0]
         X[i, X_T] = U[i, 1]
     h[i] = h_next
     n_evals[i] = ne
     k[i] += 1
-    st = observe_into(X[i], ref_table[k[i]], noise[i], quant, obs[i], err[i])
+    kk = k[i]
+    st = _observe_delayed(X[i], ref[kk], noise[i], quant, obs[i], err[i], mbuf, kk, delay)
     if not ok:
         st = STATUS_NONFINITE
     status[i] = st
-
-
-@njit
-def _step_row(
-    i: int,
-    X: np.ndarray,
-    h: np.ndarray,
-    U: np.ndarray,
-    P: np.ndarray,
-    ref_table: np.ndarray,
-    k: np.ndarray,
-    noise: np.ndarray,
-    quant: np.ndarray,
-    Ts: float,
-    rtol: float,
-    atol: float,
-    obs: np.ndarray,
-    err: np.ndarray,
-    n_evals: np.ndarray,
-    status: np.ndarray,
-    work: np.ndarray,
-) -> None:
-    h_next, ne, ok = bs32_zoh_into(X[i], U[i], P[i], Ts, rtol, atol, h[i], work)
-    _finish_row(i, X, h, U, P, ref_table, k, noise, quant, obs, err, n_evals, status, h_next, ne, ok)
 
 
 @njit
@@ -251,7 +354,7 @@ def step_batch(
     n_evals: np.ndarray,
     status: np.ndarray,
 ) -> None:
-    """Advance ``N`` robots by one sample, in place.
+    """Advance ``N`` robots on one path and sample time by one sample, in place (no measurement delay).
 
     Parameters
     ----------
@@ -261,8 +364,8 @@ def step_batch(
         Integrator step proposals [s]; updated.
     U : ndarray, shape (N, 2)
         Commands held over the sample (already limited) [N, N m].
-    P : ndarray, shape (N, 9)
-        Plant parameter vectors (:meth:`PlantParams.as_array`).
+    P : ndarray, shape (N, N_PLANT_PARAMS)
+        Plant parameter vectors (:meth:`PlantParams.as_array`, :meth:`Context.plant_vector`).
     ref_table : ndarray, shape (K + 1, 6)
         Reference at the sample instants (:meth:`CartesianPath.reference_table`).
     k : ndarray of int64, shape (N,)
@@ -283,8 +386,11 @@ def step_batch(
         Receives the ``STATUS_*`` code at ``t_{k+1}``.
     """
     work = np.empty((7, N_COEFFS))
+    mbuf = np.empty((1, 4))
     for i in range(X.shape[0]):
-        _step_row(i, X, h, U, P, ref_table, k, noise, quant, Ts, rtol, atol, obs, err, n_evals, status, work)
+        h_next, ne, ok = bs32_zoh_into(X[i], U[i], P[i], Ts, rtol, atol, h[i], work, k[i] * Ts)
+        _finish_row(i, X, h, U, P[i, P_RIGID], ref_table, k, noise, quant, obs, err, n_evals, status,
+                    h_next, ne, ok, mbuf, 0)  # fmt: skip
 
 
 @njit
@@ -360,30 +466,35 @@ def step_single(
     obs: np.ndarray,
     hist: np.ndarray,
 ) -> tuple[int, float, float, float, float, int]:
-    """The scalar environment's step: limit the action, advance row 0 as :func:`step_batch` does, record.
+    """The scalar environment's step: limit the action, advance row 0 by one sample, record.
 
     ``a`` (2,) is clipped to [-1, 1] and scaled by ``u_max`` into ``U[0]``
-    (:func:`limit_action_into`); the new state, errors and command are written into row
-    ``k`` of the history; the reward terms come from :func:`reward_terms`. The arrays of
-    :func:`step_batch` come packed (few arguments: numba's call overhead grows with them).
+    (:func:`limit_action_into`); the plant is integrated from ``t_k = k Ts`` (:func:`bs32_zoh_into`);
+    the new state, errors, command and measurement are written into row ``k`` of the history, and
+    the observation uses the measurement of sample ``max(k - delay, 0)``; the reward terms come from
+    :func:`reward_terms`. The arrays come packed (few arguments: numba's call overhead grows with them).
 
     Parameters
     ----------
     a : ndarray, shape (2,)
         Action.
     cfg : ndarray, shape (N_CFG,)
-        ``u_max (2), Ts, rtol, atol, inv_l2, reward_clip, control_cost_weight, quantization (2)``
+        ``u_max (2), Ts, rtol, atol, inv_l2, reward_clip, control_cost_weight, quantization (2), delay``
         at the ``C_*`` offsets.
     fbuf : ndarray, shape (1, N_FBUF)
-        ``X (6) | h | U (2) | noise (4) | err (2)`` of :func:`step_batch`, and ``values (8)``, which
-        receives ``[q_d (2), qbar (2), u (2), f (2)]`` (``V_*`` offsets) for ``info``; ``F_*`` offsets.
+        ``X (6) | h | U (2) | noise (4) | err (2)``, and ``values (8)``, which receives
+        ``[q_d (2), qbar (2), u (2), f (2)]`` (``V_*`` offsets) for ``info``; ``F_*`` offsets.
     ibuf : ndarray of int64, shape (1, N_IBUF)
         ``k | n_evals | status`` at the ``I_*`` offsets.
-    P, ref_table, obs
-        As in :func:`step_batch`.
+    P : ndarray, shape (1, N_PLANT_PARAMS)
+        The plant vector.
+    ref_table : ndarray, shape (K + 1, 6)
+        The reference at the samples.
+    obs : ndarray, shape (1, 14)
+        Receives the observation.
     hist : ndarray, shape (K + 1, N_HIST)
-        History per sample (``H_*`` offsets): state (6), errors (2) and, in row ``k - 1``, the command
-        of sample ``k - 1`` (2).
+        History per sample (``H_*`` offsets): state (6), errors (2), in row ``k - 1`` the command
+        of sample ``k - 1`` (2), and the measurement (4).
 
     Returns
     -------
@@ -398,16 +509,20 @@ def step_single(
     Ts, rtol, atol = cfg[C_TS], cfg[C_RTOL], cfg[C_ATOL]
     inv_l2, reward_clip, control_cost_weight = cfg[C_INV_L2], cfg[C_REWARD_CLIP], cfg[C_CONTROL_COST_WEIGHT]
     quant = cfg[C_QUANT : C_QUANT + 2]
+    delay = int(cfg[C_DELAY])
     X, h, U = fbuf[:, F_X : F_X + N_STATE], fbuf[:, F_H], fbuf[:, F_U : F_U + 2]
     noise, err = fbuf[:, F_NOISE : F_NOISE + 4], fbuf[:, F_ERR : F_ERR + 2]
     k, n_evals, status = ibuf[:, I_K], ibuf[:, I_N_EVALS], ibuf[:, I_STATUS]
     hist_x, hist_err, hist_u = hist[:, H_X : H_X + N_STATE], hist[:, H_ERR : H_ERR + 2], hist[:, H_U : H_U + 2]
+    hist_m = hist[:, H_MEAS : H_MEAS + 4]
     values = fbuf[0, F_VALUES : F_VALUES + N_VALUES]
     if not (np.isfinite(a[0]) and np.isfinite(a[1])):
         return -1, 0.0, 0.0, 0.0, 0.0, 0
     a2 = limit_action_into(a, u_max, U[0])
     work = np.empty((7, N_COEFFS))
-    _step_row(0, X, h, U, P, ref_table, k, noise, quant, Ts, rtol, atol, obs, err, n_evals, status, work)
+    h_next, ne, ok = bs32_zoh_into(X[0], U[0], P[0], Ts, rtol, atol, h[0], work, k[0] * Ts)
+    _finish_row(0, X, h, U, P[0, P_RIGID], ref_table, k, noise, quant, obs, err, n_evals, status, h_next, ne, ok,
+                hist_m, delay)  # fmt: skip
     kk = k[0]
     for j in range(N_STATE):
         hist_x[kk, j] = X[0, j]
@@ -416,13 +531,13 @@ def step_single(
     hist_u[kk - 1, 0] = U[0, 0]
     hist_u[kk - 1, 1] = U[0, 1]
     c_r, c_phi, tracking, control = reward_terms(err[0], a2, inv_l2, reward_clip, control_cost_weight)
-    _info_values(0, X, U, ref_table, kk, values)
+    _info_values(0, X, U, ref_table[kk], values)
     return status[0], c_r, c_phi, tracking, control, n_evals[0]
 
 
 @njit
 def coefficients_rows(P: np.ndarray) -> np.ndarray:
-    """:func:`~sosmc_gym.sim.dynamics.rhs_coefficients` of every row of ``P`` (N, 9): shape (N, 8)."""
+    """:func:`~sosmc_gym.sim.dynamics.rhs_coefficients` of every row of ``P`` (N, N_PLANT_PARAMS): (N, N_COEFFS)."""
     Cf = np.empty((P.shape[0], N_COEFFS))
     for i in range(P.shape[0]):
         rhs_coefficients(P[i], Cf[i])
@@ -430,12 +545,12 @@ def coefficients_rows(P: np.ndarray) -> np.ndarray:
 
 
 @njit
-def _info_values(i: int, X: np.ndarray, U: np.ndarray, ref_table: np.ndarray, kk: int, values: np.ndarray) -> None:
-    """Info values (``V_*`` offsets): ``q_d``, true ``qbar = q_d - q``, ``u``, ``f`` of row ``i`` at sample ``kk``."""
-    values[V_Q_D] = ref_table[kk, 0]
-    values[V_Q_D + 1] = ref_table[kk, 1]
-    values[V_QBAR] = ref_table[kk, 0] - X[i, X_R]
-    values[V_QBAR + 1] = ref_table[kk, 1] - X[i, X_PHI]
+def _info_values(i: int, X: np.ndarray, U: np.ndarray, ref: np.ndarray, values: np.ndarray) -> None:
+    """Info values (``V_*`` offsets): ``q_d``, true ``qbar = q_d - q``, ``u``, ``f`` of row ``i`` (``ref``: its row)."""
+    values[V_Q_D] = ref[0]
+    values[V_Q_D + 1] = ref[1]
+    values[V_QBAR] = ref[0] - X[i, X_R]
+    values[V_QBAR + 1] = ref[1] - X[i, X_PHI]
     values[V_U] = U[i, 0]
     values[V_U + 1] = U[i, 1]
     values[V_F] = X[i, X_F]
@@ -448,36 +563,35 @@ def _reset_row(
     X: np.ndarray,
     h: np.ndarray,
     U: np.ndarray,
-    ref_table: np.ndarray,
+    Ts: np.ndarray,
+    rowf: np.ndarray,
+    rowi: np.ndarray,
+    ref: np.ndarray,
     k: np.ndarray,
     noise: np.ndarray,
-    quant: np.ndarray,
-    Ts: float,
+    meas: np.ndarray,
     obs: np.ndarray,
     err: np.ndarray,
     n_evals: np.ndarray,
     status: np.ndarray,
+    win: np.ndarray,
+    ep_evals: np.ndarray,
 ) -> None:
-    # the benchmark's initial state: q(0) = q_d(0), q_dot(0) = 0, f(0) = 0 (SPEC section 1)
-    X[i, X_R] = ref_table[0, 0]
-    X[i, X_PHI] = ref_table[0, 1]
-    for j in range(X_R_DOT, N_STATE):
-        X[i, j] = 0.0
-    h[i] = Ts / 8.0
+    """Row ``i`` at its initial state ``rowf[i, RF_X0:]`` (``q_d(0) + dq0``, ``q_dot0``, ``f = 0``), observed."""
+    for j in range(N_STATE):
+        X[i, j] = rowf[i, RF_X0 + j]
+    h[i] = Ts[i] / 8.0
     U[i, 0] = 0.0
     U[i, 1] = 0.0
     k[i] = 0
     n_evals[i] = 0
-    status[i] = observe_into(X[i], ref_table[0], noise[i], quant, obs[i], err[i])
-
-
-@njit
-def _start_episode_stats(i: int, err: np.ndarray, k0: int, k1: int, win: np.ndarray, ep_evals: np.ndarray) -> None:
-    """Restart row ``i``'s episode statistics at sample 0: evaluations, and window sums with sample 0."""
+    off = rowi[i, RI_REF_OFF]
+    status[i] = _observe_delayed(X[i], ref[off], noise[i], rowf[i, RF_QUANT : RF_QUANT + 2], obs[i], err[i],
+                                 meas[i], 0, 0)  # fmt: skip
     ep_evals[i] = 0
     win[i, 0] = 0.0
     win[i, 1] = 0.0
-    accumulate_window(win[i], err[i], 0, k0, k1)
+    accumulate_window(win[i], err[i], 0, rowi[i, RI_K0], rowi[i, RI_K1])
 
 
 @njit
@@ -486,122 +600,104 @@ def vector_reset(
     X: np.ndarray,
     h: np.ndarray,
     U: np.ndarray,
-    ref_table: np.ndarray,
+    Ts: np.ndarray,
+    rowf: np.ndarray,
+    rowi: np.ndarray,
+    ref: np.ndarray,
     k: np.ndarray,
     noise: np.ndarray,
-    quant: np.ndarray,
-    Ts: float,
+    meas: np.ndarray,
     obs: np.ndarray,
     err: np.ndarray,
     n_evals: np.ndarray,
     status: np.ndarray,
-    k0: int,
-    k1: int,
     win: np.ndarray,
     ep_evals: np.ndarray,
 ) -> None:
-    """Put the rows with ``mask[i]`` at the benchmark's initial state and observe them.
+    """Put the rows with ``mask[i]`` at their initial state, observe them, restart their episode statistics.
 
-    ``X[i]`` must already hold the initial state when custom ``q0``/``q_dot0`` are wanted;
-    use :func:`observe_rows` then. Arguments as in :func:`vector_step`.
+    Arguments as in :func:`vector_step`.
     """
     for i in range(X.shape[0]):
         if mask[i]:
-            _reset_row(i, X, h, U, ref_table, k, noise, quant, Ts, obs, err, n_evals, status)
-            _start_episode_stats(i, err, k0, k1, win, ep_evals)
-
-
-@njit
-def observe_rows(
-    mask: np.ndarray,
-    X: np.ndarray,
-    ref_table: np.ndarray,
-    k: np.ndarray,
-    noise: np.ndarray,
-    quant: np.ndarray,
-    obs: np.ndarray,
-    err: np.ndarray,
-    status: np.ndarray,
-    k0: int,
-    k1: int,
-    win: np.ndarray,
-    ep_evals: np.ndarray,
-) -> None:
-    """Observe the rows with ``mask[i]`` at their sample ``k[i]`` and restart their episode statistics."""
-    for i in range(X.shape[0]):
-        if mask[i]:
-            status[i] = observe_into(X[i], ref_table[k[i]], noise[i], quant, obs[i], err[i])
-            _start_episode_stats(i, err, k0, k1, win, ep_evals)
+            _reset_row(i, X, h, U, Ts, rowf, rowi, ref, k, noise, meas, obs, err, n_evals, status, win, ep_evals)
 
 
 @njit
 def vector_step(
     actions: np.ndarray,
-    u_max: np.ndarray,
     autoreset: np.ndarray,
     X: np.ndarray,
     h: np.ndarray,
     U: np.ndarray,
-    P: np.ndarray,
-    ref_table: np.ndarray,
+    Cf: np.ndarray,
+    Ts: np.ndarray,
+    rowf: np.ndarray,
+    rowi: np.ndarray,
+    ref: np.ndarray,
     k: np.ndarray,
     noise: np.ndarray,
-    quant: np.ndarray,
-    Ts: float,
-    rtol: float,
-    atol: float,
+    meas: np.ndarray,
     obs: np.ndarray,
     err: np.ndarray,
     n_evals: np.ndarray,
     status: np.ndarray,
-    inv_l2: float,
-    reward_clip: float,
-    control_cost_weight: float,
-    k0: int,
-    k1: int,
     win: np.ndarray,
     ep_evals: np.ndarray,
-    n_steps: int,
+    rtol: float,
+    atol: float,
+    rew: np.ndarray,
     out: np.ndarray,
-    Cf: np.ndarray,
     n_threads: int,
 ) -> None:
-    """One step of the batched environment: :func:`step_single`'s work for ``N`` rows.
+    """One step of the batched environment: :func:`step_single`'s work for ``N`` rows, each with its own context.
 
     Rows with ``autoreset[i]`` are reset (Gymnasium's next-step autoreset: their action is
-    ignored, their reward is 0); the others get ``u = clip(a, -1, 1) u_max``
-    (:func:`limit_action_into`), one sample of :func:`step_batch`'s row kernel and the reward
-    terms of :func:`reward_terms`.
+    ignored, their reward is 0); the others get ``u = clip(a, -1, 1) u_max`` (their own ``u_max``,
+    :func:`limit_action_into`), one sample of the integrator and the reward terms of
+    :func:`reward_terms`. Rows without friction and disturbance are integrated ``LANES`` at a time
+    (:func:`~sosmc_gym.sim.integrate.bs32_zoh_rows`), the others one by one
+    (:func:`~sosmc_gym.sim.integrate.bs32_zoh_coeffs`); both run the scalar env's arithmetic.
 
     Parameters
     ----------
     actions : ndarray, shape (N, 2)
         Actions in [-1, 1] (finite; checked by the caller).
-    u_max : ndarray, shape (2,)
-        Actuator limit [N, N m].
     autoreset : ndarray of bool, shape (N,)
         Rows to reset instead of stepping.
-    X, h, U, P, ref_table, k, noise, quant, Ts, rtol, atol, obs, err, n_evals, status
-        As in :func:`step_batch`.
-    inv_l2, reward_clip, control_cost_weight : float
-        Reward settings (:func:`reward_terms`; ``reward_clip = inf`` for none).
-    k0, k1 : int
-        Metric window ``[k0, k1)`` (:func:`~sosmc_gym.sim.metrics.metric_window`).
+    X, h, U : ndarray, shapes (N, 6), (N,), (N, 2)
+        Plant states, step proposals [s] and held commands [N, N m]; updated.
+    Cf : ndarray, shape (N, N_COEFFS)
+        ODE coefficients (:func:`coefficients_rows` of the rows' plant vectors).
+    Ts : ndarray, shape (N,)
+        Sample time of each row [s].
+    rowf, rowi : ndarray, shapes (N, N_ROWF), (N, N_ROWI)
+        Per-row settings (``RF_*``: ``u_max``, quantization, initial state; ``RI_*``: horizon, metric window
+        ``[k0, k1)``, delay, offset of the row's reference table in ``ref``).
+    ref : ndarray, shape (M, 6)
+        The rows' reference tables stacked: row ``i`` at sample ``k`` reads ``ref[rowi[i, RI_REF_OFF] + k]``.
+    k : ndarray of int64, shape (N,)
+        Sample index of each row; incremented.
+    noise : ndarray, shape (N, 4)
+        Measurement noise at the new sample.
+    meas : ndarray, shape (N, R, 4)
+        Ring of each row's last ``R > max delay`` measurements.
+    obs, err, n_evals, status : ndarray
+        Receive the observations (N, 14), metric errors (N, 2) [m], evaluations and ``STATUS_*`` codes.
     win : ndarray, shape (N, 2)
-        Running sums of ``e_r^2``, ``e_phi^2`` over the metric window [m^2]
-        (:func:`~sosmc_gym.sim.metrics.accumulate_window`); updated.
+        Running sums of ``e_r^2``, ``e_phi^2`` over the metric window [m^2]; updated.
     ep_evals : ndarray of int64, shape (N,)
         Right-hand-side evaluations of the episode so far; updated.
-    n_steps : int
-        Horizon: a row truncates when its sample index reaches it.
-    Cf : ndarray, shape (N, 8)
-        ODE coefficients of ``P`` (:func:`coefficients_rows`), kept by the caller.
-    n_threads : int
-        1: integrate on this thread; more: in that many blocks on numba's threads.
+    rtol, atol : float
+        Integrator tolerances.
+    rew : ndarray, shape (N_REW,)
+        ``inv_l2, reward_clip, control_cost_weight`` (``RW_*``; ``reward_clip = inf`` for none).
     out : ndarray, shape (N, N_OUT)
         Receives, per row (the ``OUT_*`` columns): the reward, the info's reward terms
         ``-c_r, -c_phi, -tracking, -control`` (zeros for reset rows), ``[q_d, qbar, u, f]`` at the
         new sample (as :func:`step_single`), ``t`` [s], and ``terminated``, ``truncated`` as 0/1.
+    n_threads : int
+        1: integrate on this thread; more: the lanes in that many blocks on numba's threads.
     """
     n = X.shape[0]
     rows = np.empty(n, dtype=np.int64)
@@ -610,29 +706,39 @@ def vector_step(
     m = 0
     for i in range(n):
         if autoreset[i]:
-            _reset_row(i, X, h, U, ref_table, k, noise, quant, Ts, obs, err, n_evals, status)
-            _start_episode_stats(i, err, k0, k1, win, ep_evals)
+            _reset_row(i, X, h, U, Ts, rowf, rowi, ref, k, noise, meas, obs, err, n_evals, status, win, ep_evals)
             out[i, OUT_REWARD] = 0.0
             for j in range(N_TERMS):
                 out[i, OUT_TERMS + j] = 0.0
             out[i, OUT_TERMINATED] = 0.0
             out[i, OUT_TRUNCATED] = 0.0
         else:
-            a2[i] = limit_action_into(actions[i], u_max, U[i])
-            rows[m] = i
-            m += 1
+            a2[i] = limit_action_into(actions[i], rowf[i, RF_U_MAX : RF_U_MAX + 2], U[i])
+            if Cf[i, C_EXT] == 0.0:
+                rows[m] = i
+                m += 1
     # the integration: the scalar integrator's arithmetic, LANES robots at a time
     if n_threads > 1:
         bs32_zoh_rows_parallel(rows[:m], n_threads, X, U, Cf, Ts, rtol, atol, h, n_evals, ok)
     else:
         bs32_zoh_rows(rows[:m], X, U, Cf, Ts, rtol, atol, h, n_evals, ok)
+    for i in range(n):  # friction or disturbance: the scalar integrator (time-dependent, not vectorized)
+        if not autoreset[i] and Cf[i, C_EXT] != 0.0:
+            h_next, ne, oki = _integrate_row(i, X, h, U, Cf, Ts[i], rtol, atol, k[i] * Ts[i])
+            h[i] = h_next
+            n_evals[i] = ne
+            ok[i] = oki
     for i in range(n):
+        off = rowi[i, RI_REF_OFF]
         if not autoreset[i]:
-            _finish_row(i, X, h, U, P, ref_table, k, noise, quant, obs, err, n_evals, status, h[i], n_evals[i], ok[i])
+            _finish_row(i, X, h, U, Cf[i, C_RIGID], ref[off:], k, noise, rowf[i, RF_QUANT : RF_QUANT + 2], obs, err,
+                        n_evals, status, h[i], n_evals[i], ok[i], meas[i], rowi[i, RI_DELAY])  # fmt: skip
             ep_evals[i] += n_evals[i]
             kk = k[i]
-            accumulate_window(win[i], err[i], kk, k0, k1)
-            c_r, c_phi, tracking, control = reward_terms(err[i], a2[i], inv_l2, reward_clip, control_cost_weight)
+            accumulate_window(win[i], err[i], kk, rowi[i, RI_K0], rowi[i, RI_K1])
+            c_r, c_phi, tracking, control = reward_terms(
+                err[i], a2[i], rew[RW_INV_L2], rew[RW_CLIP], rew[RW_CONTROL_COST_WEIGHT]
+            )
             out[i, OUT_REWARD] = -tracking - control
             out[i, OUT_TERMS] = -c_r
             out[i, OUT_TERMS + 1] = -c_phi
@@ -640,6 +746,6 @@ def vector_step(
             out[i, OUT_TERMS + 3] = -control
             terminated = status[i] != STATUS_OK
             out[i, OUT_TERMINATED] = 1.0 if terminated else 0.0
-            out[i, OUT_TRUNCATED] = 1.0 if (not terminated and kk >= n_steps) else 0.0
-        _info_values(i, X, U, ref_table, k[i], out[i, OUT_VALUES : OUT_VALUES + N_VALUES])
-        out[i, OUT_T] = k[i] * Ts
+            out[i, OUT_TRUNCATED] = 1.0 if (not terminated and kk >= rowi[i, RI_N_STEPS]) else 0.0
+        _info_values(i, X, U, ref[off + k[i]], out[i, OUT_VALUES : OUT_VALUES + N_VALUES])
+        out[i, OUT_T] = k[i] * Ts[i]
