@@ -33,7 +33,7 @@ TS = 0.01  # sample time [s]
 @numba.njit
 def _rows_one_by_one(X, U, P, Ts, rtol, atol, h, n_evals, ok, work):
     for i in range(X.shape[0]):
-        h[i], n_evals[i], ok[i] = bs32_zoh_into(X[i], U[i], P[i], Ts, rtol, atol, h[i], work)
+        h[i], n_evals[i], ok[i] = bs32_zoh_into(X[i], U[i], P[i], Ts, rtol, atol, h[i], work, 0.0)
 
 
 def _integrate(method: str, X0: np.ndarray, commands: np.ndarray, P: np.ndarray, Cf: np.ndarray) -> tuple:
@@ -42,11 +42,12 @@ def _integrate(method: str, X0: np.ndarray, commands: np.ndarray, P: np.ndarray,
     X, h = X0.copy(), np.full(n, TS / 8.0)
     n_evals, ok = np.zeros(n, dtype=np.int64), np.ones(n, dtype=np.bool_)
     rows, work = np.arange(n, dtype=np.int64), np.empty((7, N_COEFFS))
+    Ts = np.full(n, TS)
     total, all_ok = 0, True
     t0 = time.process_time()
     for U in commands:
         if method == "lanes":
-            bs32_zoh_rows(rows, X, U, Cf, TS, DEFAULT_RTOL, DEFAULT_ATOL, h, n_evals, ok)
+            bs32_zoh_rows(rows, X, U, Cf, Ts, DEFAULT_RTOL, DEFAULT_ATOL, h, n_evals, ok)
         else:
             _rows_one_by_one(X, U, P, TS, DEFAULT_RTOL, DEFAULT_ATOL, h, n_evals, ok, work)
         total += int(n_evals.sum())
