@@ -8,6 +8,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from ..sim.context import Context
 from ..sim.metrics import TrackingResult
 
 
@@ -23,8 +24,16 @@ def _as_action_fn(policy: Any) -> Callable[[np.ndarray, bool], np.ndarray]:
     raise TypeError(f"policy must have predict(obs) or be callable, got {type(policy).__name__}")
 
 
-def evaluate(policy: Any, env: gym.Env | None = None, seed: int | None = 0, **env_kwargs: Any) -> TrackingResult:
+def evaluate(
+    policy: Any, env: gym.Env | None = None, seed: int | None = 0, context: Context | None = None, **env_kwargs: Any
+) -> TrackingResult:
     """Run one episode of ``policy`` and return its :class:`TrackingResult`.
+
+    >>> from sosmc_gym import evaluate
+    >>> from sosmc_gym.controllers import AdaptiveSOSMC
+    >>> from sosmc_gym.sim.context import Context
+    >>> ctx = Context.from_alpha(2.0)
+    >>> res = evaluate(AdaptiveSOSMC(gamma=100.0, theta_hat0=ctx.theta_hat0), context=ctx)  # doctest: +SKIP
 
     Parameters
     ----------
@@ -34,23 +43,36 @@ def evaluate(policy: Any, env: gym.Env | None = None, seed: int | None = 0, **en
         A policy with ``wrap_env(env)`` has the env wrapped first (residual agents); one with
         ``bind_env(env)`` gets the env's ``Ts`` and ``u_max``; one with ``reset()`` is reset.
     env : gymnasium.Env, optional
-        An RTRobot environment (possibly wrapped); built from ``env_kwargs`` if None.
+        An RTRobot environment (possibly wrapped); built from ``context`` and ``env_kwargs`` if None.
     seed : int or None
         Seed of ``env.reset``.
+    context : Context, optional
+        The task (:class:`~sosmc_gym.sim.context.Context`): the env is ``RTRobotEnv(context=context,
+        **env_kwargs)``. Not with ``env``. The env does not set a policy's initial estimate: build a
+        model-based policy with ``theta_hat0=context.theta_hat0`` (or ``alpha=``) yourself.
     **env_kwargs
-        Arguments of :class:`~sosmc_gym.RTRobotEnv` when ``env`` is None.
+        Arguments of :class:`~sosmc_gym.RTRobotEnv` when ``env`` is None (with ``context``: only the
+        simulation options, e.g. ``rigid``, ``rtol``; the env refuses a task keyword such as ``plant``).
 
     Returns
     -------
     TrackingResult
         ``rms_r``, ``rms_phi`` (None if diverged), ``diverged`` and the time series.
+
+    Raises
+    ------
+    TypeError
+        ``context`` is not a Context, or ``context``/``env_kwargs`` are given together with ``env``.
     """
     from .env import RTRobotEnv
 
+    if context is not None and not isinstance(context, Context):
+        raise TypeError(f"context must be a Context, got {type(context).__name__}")
     if env is None:
-        env = RTRobotEnv(**env_kwargs)
-    elif env_kwargs:
-        raise TypeError(f"env_kwargs given together with env: {sorted(env_kwargs)}")
+        env = RTRobotEnv(**env_kwargs) if context is None else RTRobotEnv(context=context, **env_kwargs)
+    elif context is not None or env_kwargs:
+        given = sorted(env_kwargs) + (["context"] if context is not None else [])
+        raise TypeError(f"{', '.join(given)} given together with env (the env already has its task): pass one")
     base = env.unwrapped
     if not isinstance(base, RTRobotEnv):
         raise TypeError(f"env must be an RTRobot environment, got {type(base).__name__}")
