@@ -161,6 +161,10 @@ class ILCPolicy:
         Samples at the start whose errors are not learned (weight 0 in the update): the start-up
         transient from ``q_dot(0) = 0``, which only a feedforward far beyond the actuator limit
         could remove [samples].
+    theta_hat_start : tuple of float, optional
+        Explicit initial estimate [kg, kg m, kg m^2] of the warm-start run (or, without warm start,
+        of the SOSMC in the trials), overriding ``alpha * [15, 5, 25/3]`` (e.g. a context's
+        ``theta_hat0`` wrong in one component only). Not saved; setting ``base_alpha`` clears it.
 
     Notes
     -----
@@ -196,6 +200,7 @@ class ILCPolicy:
         delta: tuple[float, float] = (2.0, 2.0),
         id_rtol: float = 1e-8,
         skip: int = 25,
+        theta_hat_start: tuple[float, float, float] | None = None,
     ) -> None:
         check_positive("learning_gain", learning_gain, "1")
         if learning_gain > 1:
@@ -212,8 +217,18 @@ class ILCPolicy:
             raise SosmcError(f"warm_start_gamma must be >= 0, got {warm_start_gamma!r}")
         self.warm_start_gamma = float(warm_start_gamma)
         self.alpha = float(alpha)
+        if theta_hat_start is not None:
+            th = np.asarray(theta_hat_start, dtype=np.float64)
+            if th.shape != (3,) or not np.all(np.isfinite(th)):
+                raise SosmcError(
+                    f"theta_hat_start must be 3 finite numbers [kg, kg m, kg m^2], got {theta_hat_start!r}"
+                )
+            theta_hat_start = (float(th[0]), float(th[1]), float(th[2]))
+        #: explicit start of the warm start (without one: of the trials' SOSMC) [kg, kg m, kg m^2], or None:
+        #: alpha * nominal. Not saved (a saved policy keeps theta_hat0); setting base_alpha clears it.
+        self.theta_hat_start: tuple[float, float, float] | None = theta_hat_start
         #: estimate the trials' SOSMC starts from (learned by the warm start), or None: alpha * nominal
-        self.theta_hat0: tuple[float, float, float] | None = None
+        self.theta_hat0: tuple[float, float, float] | None = theta_hat_start
         self.learning_gain = float(learning_gain)
         self.rho = float(rho)
         self.q_cutoff = None if q_cutoff is None else float(q_cutoff)
@@ -247,6 +262,9 @@ class ILCPolicy:
     def base_alpha(self, alpha: float) -> None:
         check_positive("alpha", alpha, "1")
         self.alpha = float(alpha)
+        if self.theta_hat_start is not None and self.theta_hat0 == self.theta_hat_start:
+            self.theta_hat0 = None  # an explicit start, not a learned estimate: alpha * nominal from now on
+        self.theta_hat_start = None
         self.controller = self._new_controller(self.controller.Ts, self.controller.u_max)
 
     def bind_env(self, env: Any) -> None:
@@ -364,9 +382,11 @@ class ILCPolicy:
         return E
 
     def _warm_start(self, env: Any, seed: int | None) -> tuple[float, float, float]:
-        """One episode of adaptive SOSMC (``warm_start_gamma``, from ``alpha``): its final ``theta_hat``."""
+        """One episode of adaptive SOSMC (``warm_start_gamma``, from ``theta_hat_start`` or ``alpha``): its final
+        ``theta_hat``."""
         base = env.unwrapped
-        ctrl = AdaptiveSOSMC(gamma=self.warm_start_gamma, alpha=self.alpha, Ts=base.Ts, u_max=base.u_max)
+        ctrl = AdaptiveSOSMC(gamma=self.warm_start_gamma, alpha=self.alpha, theta_hat0=self.theta_hat_start,
+                             Ts=base.Ts, u_max=base.u_max)  # fmt: skip
         obs, _ = env.reset(seed=seed)
         while True:
             action, _ = ctrl.predict(obs)
@@ -456,7 +476,7 @@ class ILCPolicy:
         self.u_ff = np.zeros((base.n_steps, 2))
         self.frozen = False
         self.history = []
-        self.theta_hat0 = None
+        self.theta_hat0 = self.theta_hat_start
         self.controller = self._new_controller(base.Ts, base.u_max)
         if self.warm_start_gamma > 0:
             self.theta_hat0 = self._warm_start(env, seed)

@@ -1,18 +1,22 @@
 """The policies the leaderboard ranks, as picklable specifications.
 
 A :class:`PolicySpec` names a policy without holding it: :meth:`PolicySpec.build` makes a
-fresh policy for one scenario (with the scenario's initial-estimate scale ``alpha``), so every
-(policy, scenario) episode starts from the same state, in this process or in a worker.
+fresh policy for one scenario, so every (policy, scenario) episode starts from the same state,
+in this process or in a worker. Every model-based policy starts from the scenario's initial
+estimate, its context's ``theta_hat0`` (``alpha * [15, 5, 25/3]`` for the suite, or wrong in one
+component only): the reference controllers, the base controller of a residual agent and the
+SOSMC of the re-learned ILC (:meth:`PolicySpec.build` says how each gets it).
 
 The ranked set (:func:`default_policies`):
 
 - the reference controllers of SPEC section 4: adaptive SOSMC with gamma in {0, 1, 10, 100},
   modified SOSMC (gamma = 100), Kelly (gamma = 100) and the computed-torque PD baseline,
-  built by :func:`sosmc_gym.controllers.make_controller` with the scenario's ``alpha``;
+  built by :func:`sosmc_gym.controllers.make_controller` with the scenario's ``theta_hat0``;
 - the shipped ILC policy of :mod:`sosmc_gym.policies.ilc` (``baselines/pretrained/ilc_sosmc.npz``: a
   feedforward learned offline over repeated trials on the nominal task on top of SOSMC, then
   frozen), the reference policy residual RL is compared with; its feedforward belongs to the
-  nominal circle, so on other paths and plants it shows what a frozen ILC is worth there;
+  nominal circle, so on other paths and plants it shows what a frozen ILC is worth there (its
+  SOSMC keeps the estimate it learned: a frozen policy, it ignores the scenario's ``theta_hat0``);
 - optionally (``include_ilc_relearn``, ``--ilc-relearn``) a yardstick that is not a one-shot
   policy: the ILC re-learned on each scenario's own task (another noise seed,
   :meth:`~sosmc_gym.policies.ilc.ILCPolicy.learn`'s default number of trials) before it is evaluated,
@@ -29,9 +33,12 @@ User policies (:func:`parse_user_policy`):
 
 - ``module:attr``: ``attr`` is imported from ``module``. If it is a callable taking one
   required positional argument, it is the policy itself, ``obs -> action``. Otherwise it is a
-  factory, called for every scenario (with ``alpha=<scenario alpha>`` if it accepts an
-  ``alpha`` keyword) to return a fresh policy: an object with SB3's
-  ``predict(obs, state, episode_start, deterministic)`` or a callable ``obs -> action``.
+  factory, called for every scenario to return a fresh policy: an object with SB3's
+  ``predict(obs, state, episode_start, deterministic)`` or a callable ``obs -> action``. A
+  factory with a ``theta_hat0`` parameter gets ``theta_hat0=<the scenario's estimate>`` (a tuple
+  [kg, kg m, kg m^2]); one with an ``alpha`` parameter (or ``**kwargs``) gets
+  ``alpha=<the scenario's alpha>`` too, and cannot be built (a failed run) for a scenario whose
+  estimate is not a multiple of the nominal unless it also takes ``theta_hat0``.
 - a path ending in ``.zip``: a Stable-Baselines3 model file. With its ``.json`` metadata
   beside it (as ``sosmc_gym.baselines.train`` writes), it is loaded by :func:`sosmc_gym.policies.agents.load_agent`
   with the wrappers it was trained with; otherwise as a bare SB3 model acting on the env.
@@ -113,7 +120,14 @@ class PolicySpec:
         return {"label": self.label, "kind": self.kind, "target": self.target, "kwargs": dict(self.kwargs)}
 
     def build(self, scenario: Scenario) -> Any:
-        """A fresh policy for ``scenario`` (its ``alpha`` is the initial-estimate scale).
+        """A fresh policy for ``scenario``, started from its context's initial estimate ``theta_hat0``.
+
+        A reference controller gets ``theta_hat0`` (and ``alpha`` when the estimate is
+        ``alpha * [15, 5, 25/3]``, as it is for the suite: the same gains bit for bit); a residual
+        agent's base controller gets it through its ``base_kwargs`` (and ``base_alpha``); the
+        re-learned ILC starts its warm start from it (``theta_hat_start``); a user factory as
+        described in the module docstring. A direct agent, an SB3 model and the shipped
+        (frozen) ILC have no estimate to set.
 
         Returns
         -------
@@ -121,11 +135,12 @@ class PolicySpec:
             Something :func:`sosmc_gym.evaluate` runs: a controller, an agent, an SB3 model
             or a callable ``obs -> action``.
         """
-        alpha = scenario.alpha
+        alpha, theta_hat0 = scenario.alpha, scenario.theta_hat0
         if self.kind == "reference":
             from ...controllers import make_controller
 
-            return make_controller(self.target, alpha=alpha, **dict(self.kwargs))
+            kw = dict(self.kwargs)
+            return make_controller(self.target, alpha=1.0 if alpha is None else alpha, theta_hat0=theta_hat0, **kw)
         if self.kind == "ilc":
             return _build_ilc(scenario)
         if self.kind == "ilc_shipped":
@@ -136,14 +151,14 @@ class PolicySpec:
         if self.kind == "agent":
             _single_thread_torch()
 
-            # A residual agent's base controller starts from the scenario's alpha; a direct
+            # A residual agent's base controller starts from the scenario's estimate; a direct
             # agent has no model to initialize and ignores it.
-            return _fresh_agent(self.target, alpha)
+            return _fresh_agent(self.target, alpha, theta_hat0)
         if self.kind == "sb3":
             _single_thread_torch()
             return load_sb3_model(Path(self.target))
         obj = resolve_callable(self.target)
-        return _instantiate(obj, alpha)
+        return _instantiate(obj, alpha, theta_hat0)
 
 
 # ---------------------------------------------------------------------------
@@ -172,12 +187,14 @@ def _build_ilc(scenario: Scenario, n_trials: int | None = None) -> Any:
 
     ILC learns a feedforward for one repeated task (path, plant, horizon), so it practises on
     each scenario (env seed ``scenario.seed + ILC_SEED_OFFSET``) before its evaluation episode
-    (seed ``scenario.seed``); the SOSMC in its loop starts from the scenario's ``alpha``.
-    ``n_trials`` None uses :meth:`sosmc_gym.policies.ilc.ILCPolicy.learn`'s default; 0 skips learning.
+    (seed ``scenario.seed``); the SOSMC in its loop (its warm start) starts from the scenario's
+    ``theta_hat0``. ``n_trials`` None uses :meth:`sosmc_gym.policies.ilc.ILCPolicy.learn`'s default;
+    0 skips learning.
     """
     from ...policies.ilc import ILCPolicy
 
-    policy = ILCPolicy(alpha=scenario.alpha)
+    alpha = scenario.alpha
+    policy = ILCPolicy(alpha=1.0 if alpha is None else alpha, theta_hat_start=scenario.theta_hat0)
     if n_trials is None:
         policy.learn(env=scenario.make_env(), seed=scenario.seed + ILC_SEED_OFFSET)
     elif n_trials > 0:
@@ -261,14 +278,26 @@ def _cached_agent(target: str | Path) -> Any:
     return _AGENT_CACHE[key]
 
 
-def _fresh_agent(target: str | Path, alpha: float) -> Any:
-    """A new LoadedAgent for ``target`` with base ``alpha``, sharing the (read-only) SB3 model."""
+def _fresh_agent(
+    target: str | Path, alpha: float | None, theta_hat0: tuple[float, float, float] | None = None
+) -> Any:
+    """A new LoadedAgent for ``target``, sharing the (read-only) SB3 model.
+
+    A residual agent's base controller starts from ``theta_hat0`` [kg, kg m, kg m^2] (set in the
+    ``base_kwargs`` of this episode's copy of the metadata, which :meth:`LoadedAgent.wrap_env
+    <sosmc_gym.policies.agents.LoadedAgent.wrap_env>` passes to the controller) and has base ``alpha``
+    (None: the training value; ``theta_hat0`` overrides it).
+    """
     import copy
 
     from ...policies import agents
 
     loaded = _cached_agent(target)
-    return agents.LoadedAgent(loaded.model, copy.deepcopy(loaded.metadata), name=loaded.name, base_alpha=alpha)
+    metadata = copy.deepcopy(loaded.metadata)
+    residual = (metadata.get("wrappers") or {}).get("residual")
+    if theta_hat0 is not None and isinstance(residual, dict):
+        residual["base_kwargs"] = {**residual.get("base_kwargs", {}), "theta_hat0": tuple(theta_hat0)}
+    return agents.LoadedAgent(loaded.model, metadata, name=loaded.name, base_alpha=alpha)
 
 
 def agent_label(path: Path, agent: Any | None = None) -> str:
@@ -389,19 +418,41 @@ def _is_obs_function(obj: Any) -> bool:
     return len(required) == 1
 
 
-def _accepts_alpha(obj: Any) -> bool:
+def _accepts(obj: Any, name: str, var_keyword: bool) -> bool:
+    """Whether ``obj`` takes the keyword ``name`` (or, if ``var_keyword``, any keyword: ``**kwargs``)."""
     try:
         params = inspect.signature(obj).parameters
     except (TypeError, ValueError):
         return False
-    return "alpha" in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    p = params.get(name)
+    if p is not None:
+        return p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    return var_keyword and any(q.kind is inspect.Parameter.VAR_KEYWORD for q in params.values())
 
 
-def _instantiate(obj: Any, alpha: float) -> Any:
-    """A fresh policy from ``obj``: the function itself, or what the factory returns."""
+def _instantiate(obj: Any, alpha: float | None, theta_hat0: tuple[float, float, float] | None = None) -> Any:
+    """A fresh policy from ``obj``: the function itself, or what the factory returns.
+
+    A factory gets ``theta_hat0`` if it names that parameter, ``alpha`` if it names it or takes
+    ``**kwargs``; one that takes ``alpha`` only cannot start from an estimate that is not a multiple
+    of the nominal (``alpha`` None): :class:`SosmcError`.
+    """
     if _is_obs_function(obj):
         return obj
-    policy = obj(alpha=alpha) if _accepts_alpha(obj) else obj()
+    kw: dict[str, Any] = {}
+    takes_estimate = theta_hat0 is not None and _accepts(obj, "theta_hat0", var_keyword=False)
+    if takes_estimate:
+        kw["theta_hat0"] = tuple(theta_hat0)  # type: ignore[arg-type]
+    if _accepts(obj, "alpha", var_keyword=True):
+        if alpha is not None:
+            kw["alpha"] = alpha
+        elif not takes_estimate:
+            raise SosmcError(
+                f"the policy factory {getattr(obj, '__name__', obj)!r} takes alpha but not theta_hat0, and this "
+                f"scenario's initial estimate theta_hat0={list(theta_hat0 or ())} is not a multiple alpha * "
+                "[15, 5, 25/3] of the nominal: add a theta_hat0 parameter to the factory"
+            )
+    policy = obj(**kw)
     if not (hasattr(policy, "predict") or callable(policy)):
         raise SosmcError(
             f"the policy factory {getattr(obj, '__name__', obj)!r} returned {type(policy).__name__}, "
