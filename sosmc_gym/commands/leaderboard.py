@@ -5,6 +5,11 @@ Runs the reference controllers, the ILC policy, every shipped RL agent and the u
 writes ``leaderboard.{md,csv,json}`` plus PNG plots into ``--out`` (a new ``DIR-2``, ``DIR-3``
 ... if ``DIR`` already holds a result, unless ``--force``).
 
+``--context FILE`` (repeatable) ranks the policies on a task of your own: ``FILE`` is the JSON of
+:meth:`~sosmc_gym.sim.context.Context.to_json` (only parsed, never executed), the scenario is named
+after its stem (``my_task.json`` -> ``my_task``). Without ``--scenario`` only the given contexts run;
+a file that cannot be read or is not a valid context exits with status 2 and one line naming it.
+
 Loading a Stable-Baselines3 model file (``--policy model.zip``, or a shipped agent) unpickles
 it, which can run arbitrary code: only the shipped models and the files you name are loaded.
 """
@@ -12,6 +17,7 @@ it, which can run arbitrary code: only the shipped models and the files you name
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -20,7 +26,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from ..argtypes import WORKERS, float_range, nonempty_path, nonempty_str
 from ..bench.backends import add_backend_arguments
-from ..bench.scenarios import SCENARIOS, get_scenario
+from ..bench.scenarios import SCENARIOS, Scenario, get_scenario, scenario_from_file
 from ..errors import SosmcError
 
 #: Width [characters] of the printed table when the output is not a terminal.
@@ -41,6 +47,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(WARNING: loading a model unpickles it and can run code: trusted files only)")  # fmt: skip
     p.add_argument("--scenario", "-s", action="append", default=None, metavar="NAME",
                    help=f"run only these scenarios (repeatable); one of {list(SCENARIOS)}")
+    p.add_argument("--context", action="append", type=nonempty_path, default=[], metavar="FILE",
+                   help="also rank on the task of this context file (repeatable): the JSON of Context.to_json, "
+                        "scenario named after the file stem; without --scenario only these contexts run")
     p.add_argument("--no-agents", action="store_true", help="skip the shipped RL agents")
     p.add_argument("--no-ilc", action="store_true", help="skip the shipped (nominal-trained, frozen) ILC policy")
     p.add_argument("--ilc-relearn", action="store_true",
@@ -63,6 +72,8 @@ def _command_line(args: argparse.Namespace) -> list[str]:
         cmd += ["--policy", text]
     for name in args.scenario or []:
         cmd += ["--scenario", name]
+    for path in getattr(args, "context", None) or []:
+        cmd += ["--context", str(path)]
     if getattr(args, "backend", "local") != "local":
         cmd += ["--backend", args.backend]
     if getattr(args, "address", None):
@@ -73,6 +84,28 @@ def _command_line(args: argparse.Namespace) -> list[str]:
         if getattr(args, flag):
             cmd.append("--" + flag.replace("_", "-"))
     return cmd
+
+
+def context_scenarios(paths: Sequence[Path]) -> list[Scenario]:
+    """The scenarios of ``--context`` files (:func:`~sosmc_gym.bench.scenarios.scenario_from_file`), in order.
+
+    Raises
+    ------
+    SosmcError
+        One line naming the file: it cannot be read or is not a valid context, or its stem (the
+        scenario's name) is a name of the suite or another file's.
+    """
+    out: list[Scenario] = []
+    for path in paths:
+        sc = scenario_from_file(path)
+        if sc.name in SCENARIOS:
+            raise SosmcError(f"context file {str(path)!r} would be scenario {sc.name!r}, a name of the suite "
+                             f"{list(SCENARIOS)}: rename the file")  # fmt: skip
+        if sc.name in [o.name for o in out]:
+            raise SosmcError(f"context file {str(path)!r} would be scenario {sc.name!r}, as an earlier --context "
+                             "file: scenarios are named after the file stem, rename one")  # fmt: skip
+        out.append(sc)
+    return out
 
 
 def check_out_writable(out: Path) -> None:
@@ -111,10 +144,11 @@ def run(args: argparse.Namespace) -> int:
     """Run the leaderboard, print the table, write the files; returns the exit status.
 
     0 on success (a policy that fails, hangs or kills its worker is a recorded result, not an
-    error); 2 if a policy named with ``--policy`` cannot be loaded at all (checked before the
-    run); 130 on Ctrl-C and 143 on ``SIGTERM``: the worker processes are killed at once and no
-    directory is claimed (the results are written only after the run, into a directory claimed
-    atomically: ``--out``, else the first free ``DIR-2``, ``DIR-3``, ...).
+    error); 2 if a policy named with ``--policy`` cannot be loaded at all or a ``--context`` file is
+    not a valid context (both checked before the run); 130 on Ctrl-C and 143 on ``SIGTERM``: the
+    worker processes are killed at once and no directory is claimed (the results are written only
+    after the run, into a directory claimed atomically: ``--out``, else the first free ``DIR-2``,
+    ``DIR-3``, ...).
     """
     import signal
     import sys
@@ -128,8 +162,12 @@ def run(args: argparse.Namespace) -> int:
         with handle_signals():  # SIGTERM unwinds like Ctrl-C: the pool's workers are killed
             console = Console()
             err = Console(stderr=True, soft_wrap=True)
-            names = list(dict.fromkeys(args.scenario)) if args.scenario else list(SCENARIOS)  # once each, in order
-            scenarios = [get_scenario(n) for n in names]
+            contexts = context_scenarios(getattr(args, "context", None) or [])
+            if args.scenario:
+                names = list(dict.fromkeys(args.scenario))  # once each, in order
+            else:
+                names = [] if contexts else list(SCENARIOS)
+            scenarios = [*(get_scenario(n) for n in names), *contexts]
             if args.jobs < 1:
                 raise SosmcError(f"--jobs must be >= 1, got {args.jobs}")
             out = check_out_dir(args.out)  # an empty path or a file: refused before the run

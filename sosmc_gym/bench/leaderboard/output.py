@@ -33,7 +33,7 @@ RESULT_FILES = ("leaderboard.json", "leaderboard.csv", "leaderboard.md")
 CSV_COLUMNS = (
     "rank", "policy", "score", "n_diverged", "scenario", "entry", "alpha", "seed", "ratio",
     "rms_r", "rms_phi", "rms", "diverged", "divergence_time", "reason",
-    "rms_u_r", "rms_u_phi", "chattering_r", "chattering_phi", "peak_u_r", "peak_u_phi", "wall_time",
+    "rms_u_r", "rms_u_phi", "chattering_r", "chattering_phi", "peak_u_r", "peak_u_phi", "wall_time", "context",
 )  # fmt: skip
 
 
@@ -87,7 +87,9 @@ def build_report(
     """The JSON document of a run (also the source of the table, the Markdown and the CSV).
 
     Layout: ``schema_version``, ``provenance``, ``scoring`` (the reference and the rule),
-    ``suite`` (every entry's resolved definition), ``policies`` (ranked: label, kind, rank,
+    ``suite`` (every entry's resolved definition, :meth:`~sosmc_gym.bench.scenarios.Scenario.to_dict`:
+    each fixed scenario's ``context`` in the JSON form of :meth:`~sosmc_gym.sim.context.Context.to_dict`,
+    a randomized set's under ``draws``), ``policies`` (ranked: label, kind, rank,
     score, n_diverged, and per entry ``ratio``, ``rms_mean``, ``rms_worst``, ``n_runs``,
     ``n_diverged`` and its ``runs`` with every metric, the ``error`` of a failed policy and
     its ``error_kind``: build, episode, timeout or worker), ``skipped`` (label, reason).
@@ -274,11 +276,28 @@ def policy_errors(report: dict[str, Any]) -> list[tuple[str, str, list[str]]]:
     return [(label, err, runs) for (label, err), runs in out.items()]
 
 
+def _estimate_text(d: dict[str, Any]) -> str:
+    """``alpha`` of a fixed scenario's dict, or its ``theta_hat0`` when that is not a multiple of the nominal."""
+    if d.get("alpha") is not None:
+        return f"{d['alpha']:g}"
+    th = d.get("theta_hat0")
+    return "theta_hat0 = [" + ", ".join(f"{v:g}" for v in th) + "]" if th else "-"
+
+
 def _alpha_cell(entry: dict[str, Any]) -> str:
-    """The initial-estimate scale of a suite entry (of its draws for a randomized set)."""
-    if "alpha" in entry:
-        return f"{entry['alpha']:g}"
-    return ", ".join(sorted({f"{d['alpha']:g}" for d in entry.get("draws", [])}))
+    """The initial estimate of a suite entry (of its draws for a randomized set): ``alpha``, else ``theta_hat0``."""
+    if "draws" in entry:
+        return ", ".join(sorted({_estimate_text(d) for d in entry["draws"]}))
+    return _estimate_text(entry)
+
+
+def suite_contexts(report: dict[str, Any]) -> dict[str, dict[str, Any] | None]:
+    """Fixed scenario name -> its context (JSON form, None for a custom path object) from ``report["suite"]``."""
+    out: dict[str, dict[str, Any] | None] = {}
+    for entry in report["suite"]:
+        for d in entry.get("draws", [entry]):
+            out[d["name"]] = d.get("context")
+    return out
 
 
 def render_markdown(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
@@ -332,8 +351,12 @@ def render_csv(report: dict[str, Any]) -> str:
     """leaderboard.csv: one row per (policy, fixed scenario), columns :data:`CSV_COLUMNS`.
 
     ``ratio`` is the run's ``rms / rms(reference)`` as scored (a diverged run: the bound's);
-    floats are written with ``repr``, so they read back to the digit.
+    floats are written with ``repr``, so they read back to the digit. ``context`` is the fixed
+    scenario's context as one line of JSON (``Context.from_json`` reads it back; empty for a custom
+    path object); ``alpha`` is empty when its ``theta_hat0`` is not a multiple of the nominal.
     """
+    contexts = {name: "" if c is None else json.dumps(c, separators=(",", ":"), allow_nan=False)
+                for name, c in suite_contexts(report).items()}  # fmt: skip
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(CSV_COLUMNS), lineterminator="\n")
     w.writeheader()
@@ -357,7 +380,7 @@ def render_csv(report: dict[str, Any]) -> str:
                     "rms_u_r": comp("rms_u", 0), "rms_u_phi": comp("rms_u", 1),
                     "chattering_r": comp("chattering", 0), "chattering_phi": comp("chattering", 1),
                     "peak_u_r": comp("peak_u", 0), "peak_u_phi": comp("peak_u", 1),
-                    "wall_time": r.get("wall_time", ""),
+                    "wall_time": r.get("wall_time", ""), "context": contexts.get(r["scenario"], ""),
                 })  # fmt: skip
     return buf.getvalue()
 
@@ -422,6 +445,7 @@ __all__ = [
     "render_csv",
     "render_markdown",
     "rich_table",
+    "suite_contexts",
     "table_rows",
     "unbuildable_policies",
     "write_results",
