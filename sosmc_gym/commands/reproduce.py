@@ -5,12 +5,34 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 from rich.table import Table
 
 from ..argtypes import WORKERS, int_range, nonempty_path
 from ..bench.backends import add_backend_arguments
+
+if TYPE_CHECKING:
+    from ..sim.context import Context
+
+
+def context_file(text: str) -> Context:
+    """An argparse ``type=``: the :class:`~sosmc_gym.sim.context.Context` in the JSON file ``text``.
+
+    Read by :func:`~sosmc_gym.bench.sweep.spec.read_context_file` (JSON only, every feature of its path
+    kind); a missing, unreadable, oversized, non-UTF-8, non-JSON or invalid file is an argparse error
+    (exit status 2, one line naming the file and the problem).
+    """
+    from ..bench.sweep.spec import read_context_file
+
+    try:
+        return read_context_file(nonempty_path(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+context_file.__name__ = "context file"  # argparse's fallback name
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -53,6 +75,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="one scalar RTRobotEnv per grid run instead of batched RTRobotVectorEnv (slower, same results)",
     )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures (no matplotlib needed)")
+    p.add_argument(
+        "--context",
+        type=context_file,
+        default=None,
+        metavar="FILE.json",
+        help="base context of every run (a Context.to_json file; default: the paper's task with the actuator "
+        "limit off): the experiments vary alpha, gamma, tau_e, tau_m and the law around it",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -82,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
                 batched=not args.no_batch,
                 backend=args.backend,
                 address=args.address,
+                context=args.context,
             )
     except Interrupted as exc:
         if exc.signum == signal.SIGINT:

@@ -6,7 +6,13 @@
 
 The command line is ``sosmc-gym reproduce --out DIR``. The directory receives one CSV per
 figure (every run, bisection runs included), the PNG figures, ``stability_edges.csv``,
-``horizon_per_revolution.csv``, ``claims.json`` and ``report.md``.
+``horizon_per_revolution.csv``, ``context.json`` (the base context), ``claims.json`` and ``report.md``.
+
+The experiments vary ``alpha``, ``gamma``, ``tau_e``, ``tau_m`` and the law around a *base context*
+(``context=``, ``--context FILE.json``): by default :data:`~sosmc_gym.bench.reproduce.experiments.PAPER_CONTEXT`,
+the benchmark task with the actuator limit off, which gives the paper's experiments; any other
+:class:`~sosmc_gym.sim.context.Context` is honoured in every feature (its ``theta_hat0`` is the initial
+estimate of the runs that do not set ``alpha``, its ``u_max`` the limit).
 
 The directory is claimed exclusively for the whole run (:func:`sosmc_gym.files.claim_dir`): a
 second reproduction started on the same ``DIR`` fails at once with a message naming the run
@@ -29,6 +35,8 @@ from typing import Any
 
 from ...errors import SosmcError
 from ...files import ResultDir, claim_dir
+from ...sim.context import Context
+from ...sim.params import PlantParams
 from . import figures as _figures
 from .claims import ClaimResult, evaluate_claims
 from .experiments import (
@@ -36,9 +44,11 @@ from .experiments import (
     EDGE_FIELDS,
     GRIDS,
     HAVE_VECTOR_ENV,
+    PAPER_CONTEXT,
     REVOLUTION_FIELDS,
-    U_MAX_OFF,
     Grid,
+    base_value,
+    check_base,
     default_workers,
     edge_tasks,
     get_grid,
@@ -60,6 +70,9 @@ FILES = {
 
 #: Default horizon of the extended-horizon experiment [revolutions].
 DEFAULT_REVOLUTIONS = 50
+
+#: File of the base context (``Context.to_json``) in a reproduction's directory.
+CONTEXT_FILE = "context.json"
 
 
 @dataclass
@@ -141,6 +154,7 @@ def reproduce(
     batched: bool = True,
     backend: str = "local",
     address: str | None = None,
+    context: Context | None = None,
 ) -> Reproduction:
     """Run every experiment of SPEC section 6, evaluate the claims and write the results.
 
@@ -177,11 +191,19 @@ def reproduce(
         The results do not depend on it.
     address : str, optional
         Ray cluster to join (``backend="ray"`` only).
+    context : Context, optional
+        Base context of every run (default
+        :data:`~sosmc_gym.bench.reproduce.experiments.PAPER_CONTEXT`: the paper's experiments). The runs
+        replace its ``n_revolutions`` (2, or ``revolutions``), its initial estimate where they set ``alpha``
+        (Figs. 2, 5, the horizon experiment and the alpha bisections) and, where they set them, both motors'
+        ``tau_e`` (via ``L``) and ``tau_m`` (via ``k_m``); every other feature (``u_max`` included) is the
+        base's. It is recorded in ``context.json`` and ``claims.json``; a custom path (no JSON form) is refused.
 
     Returns
     -------
     Reproduction
     """
+    base = PAPER_CONTEXT if context is None else check_base(context)
     g = get_grid(grid)
     if revolutions is None or int(revolutions) != revolutions or revolutions < 0 or revolutions == 1:
         raise SosmcError(f"revolutions must be 0 (skip) or an integer >= 2, got {revolutions!r}")
@@ -192,18 +214,18 @@ def reproduce(
         _require_matplotlib()
     with claim_dir(out_dir, force=force) as claim:  # completed after the last file, released on error
         return _reproduce(claim, out_dir, g, int(revolutions), workers, progress, make_figures, command, batched,
-                          backend, address)  # fmt: skip
+                          backend, address, base)  # fmt: skip
 
 
 def _reproduce(claim: ResultDir, out_dir: Any, g: Grid, revolutions: int, workers: int, progress: bool,
                make_figures: bool, command: str | None, batched: bool, backend: str,
-               address: str | None) -> Reproduction:  # fmt: skip
+               address: str | None, base: Context) -> Reproduction:  # fmt: skip
     """The body of :func:`reproduce`, writing into the claimed directory ``claim``."""
     out = claim.path
     load_before = os.getloadavg()[0]
     t0 = time.perf_counter()
 
-    specs_by_fig = plan(g, int(revolutions))
+    specs_by_fig = plan(g, int(revolutions), base)
     all_specs = [s for specs in specs_by_fig.values() for s in specs]
     n_unique = len(set(all_specs))
     bar = _Progress(progress, n_unique)
@@ -222,7 +244,7 @@ def _reproduce(claim: ResultDir, out_dir: Any, g: Grid, revolutions: int, worker
             min_chunks=workers if pool is None else pool.parallelism,
         )
         tables = {fig: [_strip(results[s], fig, "grid") for s in specs] for fig, specs in specs_by_fig.items()}
-        tasks = edge_tasks(g, tables)
+        tasks = edge_tasks(g, tables, base)
         bar.add_total(len(tasks))
         bar.set("reproduce: bisections")
         edge_results = run_edges(tasks, pool, on_done=bar.update)
@@ -239,12 +261,13 @@ def _reproduce(claim: ResultDir, out_dir: Any, g: Grid, revolutions: int, worker
             for j, rms_r, rms_phi in results[s]["per_revolution"]
         ]  # fmt: skip
         t_sim = time.perf_counter() - t0
-        claims = evaluate_claims(tables, edges, per_rev)
+        claims = evaluate_claims(tables, edges, per_rev, plant=_claims_plant(base))
         pngs: dict[str, bytes] = {}
         if make_figures:  # drawn in the pool too: matplotlib is the slowest part after batching
-            jobs = {f"{FILES[fig]}.png": (fig, tables[fig]) for fig in ("fig2", "fig3", "fig4", "fig5")}
+            swept = {"fig2": "alpha", "fig3": "tau_e", "fig4": "tau_m", "fig5": "alpha"}
+            jobs = {f"{FILES[fig]}.png": (fig, tables[fig], base_value(base, p)) for fig, p in swept.items()}
             if per_rev:
-                jobs["horizon.png"] = ("horizon", per_rev)
+                jobs["horizon.png"] = ("horizon", per_rev, None)
             bar.set("reproduce: figures")
             if pool is None:
                 pngs = {name: _figures.render(*job) for name, job in jobs.items()}
@@ -264,7 +287,8 @@ def _reproduce(claim: ResultDir, out_dir: Any, g: Grid, revolutions: int, worker
 
     every = [r for rows in tables.values() for r in rows]
     stable = [r for r in every if not r["diverged"]]
-    at_limit = [r for r in every if r["peak_u_r"] >= 0.999 * U_MAX_OFF[0] or r["peak_u_phi"] >= 0.999 * U_MAX_OFF[1]]
+    u_max = base.u_max
+    at_limit = [r for r in every if r["peak_u_r"] >= 0.999 * u_max[0] or r["peak_u_phi"] >= 0.999 * u_max[1]]
     meta = {
         "command": command or f"sosmc-gym reproduce --out {out_dir}",
         "version": _version(),
@@ -280,7 +304,8 @@ def _reproduce(claim: ResultDir, out_dir: Any, g: Grid, revolutions: int, worker
         "wall_time": wall,
         "load_before": load_before,
         "load_after": os.getloadavg()[0],
-        "u_max": U_MAX_OFF,
+        "u_max": u_max,
+        "context": base.to_dict(),
         "n_at_limit": len(at_limit),
         "n_at_limit_stable": sum(not r["diverged"] for r in at_limit),
         "sim_time": t_sim,
@@ -302,6 +327,7 @@ def _reproduce(claim: ResultDir, out_dir: Any, g: Grid, revolutions: int, worker
         csv_names.append("horizon_per_revolution.csv")
     for name, png in pngs.items():
         written.append(claim.write(name, png))
+    written.append(claim.write(CONTEXT_FILE, base.to_json(indent=1) + "\n"))
     written.append(
         claim.write("claims.json", json.dumps({"meta": dict(meta), "claims": [c.to_dict() for c in claims]}, indent=2)
                     + "\n")
@@ -326,6 +352,24 @@ def load_results(
     return tables, edges, read_csv(pr) if pr.is_file() else []
 
 
+def load_context(out_dir: str | os.PathLike[str]) -> Context:
+    """The base context of a reproduction's directory (its ``context.json``; :data:`PAPER_CONTEXT` for a
+    directory written before the file existed).
+
+    ``evaluate_claims(*load_results(d), plant=...)`` with the plant of this context recomputes claim (b) of a
+    reproduction around another base.
+    """
+    p = Path(out_dir) / CONTEXT_FILE
+    if not p.is_file():
+        return PAPER_CONTEXT
+    return Context.from_json(p.read_text(encoding="utf-8"))
+
+
+def _claims_plant(base: Context) -> PlantParams:
+    """The plant whose ``theta`` claim (b) measures the parameter error against (the base's inertias)."""
+    return PlantParams(theta1=base.theta1_total, theta2=base.theta2, theta3=base.theta3)
+
+
 def _require_matplotlib() -> None:
     """Fail before any simulation if the figures cannot be drawn."""
     try:
@@ -345,4 +389,15 @@ def _version() -> str:
     return package_version()
 
 
-__all__ = ["DEFAULT_REVOLUTIONS", "FILES", "GRIDS", "Reproduction", "evaluate_claims", "load_results", "reproduce"]
+__all__ = [
+    "CONTEXT_FILE",
+    "DEFAULT_REVOLUTIONS",
+    "FILES",
+    "GRIDS",
+    "PAPER_CONTEXT",
+    "Reproduction",
+    "evaluate_claims",
+    "load_context",
+    "load_results",
+    "reproduce",
+]

@@ -619,12 +619,19 @@ def claim_convergence(per_rev: Sequence[Row], flat_tol: float = 0.25) -> ClaimRe
 
 
 def evaluate_claims(
-    tables: dict[str, list[Row]], edges: Sequence[Row], per_revolution: Sequence[Row] = ()
+    tables: dict[str, list[Row]],
+    edges: Sequence[Row],
+    per_revolution: Sequence[Row] = (),
+    plant: PlantParams | None = None,
 ) -> list[ClaimResult]:
-    """All claims from the figure tables (``fig2``, ``fig3``, ``fig5``), the edges and the horizon runs."""
+    """All claims from the figure tables (``fig2``, ``fig3``, ``fig5``), the edges and the horizon runs.
+
+    ``plant`` is the simulated plant whose ``theta`` the parameter error of claim (b) is measured
+    against (default Table 2; a reproduction around another base context passes its plant).
+    """
     return [
         claim_a(tables.get("fig2", []), edges),
-        claim_b(tables.get("fig2", [])),
+        claim_b(tables.get("fig2", []), plant=plant),
         claim_c(tables.get("fig3", []), edges),
         claim_d(tables.get("fig5", []), edges),
         claim_convergence(per_revolution),

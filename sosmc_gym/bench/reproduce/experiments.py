@@ -3,18 +3,23 @@
 Every run is one episode of :class:`~sosmc_gym.RTRobotEnv` driven by a reference SOSMC
 through :func:`~sosmc_gym.evaluate` (:func:`simulate`), or one row of a batch in
 :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv` with the same control law
-(:func:`simulate_batch`), with the actuator limit effectively off (``u_max = U_MAX_OFF``
-for the env and the controller): the paper's model has no limit. (Stable runs near the
-tau_e onset command up to about 7e4 N; no run reaches 1e6.)
+(:func:`simulate_batch`), in the context :meth:`RunSpec.context`: a *base context*
+(:class:`~sosmc_gym.sim.context.Context`) with the run's initial estimate ``alpha``, motor time
+constants ``tau_e``, ``tau_m`` and horizon put in. The default base, :data:`PAPER_CONTEXT`, is the
+benchmark task (SPEC sections 1 to 5) with the actuator limit effectively off (``u_max =
+U_MAX_OFF`` for the env and the controller): the paper's model has no limit. (Stable runs near the
+tau_e onset command up to about 7e4 N; no run reaches 1e6.) Any other base is honoured feature by
+feature (friction, disturbance, per-joint motors, sensor, delay, ``u_max``, ``Ts``, offsets, path),
+its ``u_max`` included.
 
 A run is described by a :class:`RunSpec` and gives a result row (a dict with the
 :data:`CSV_FIELDS`). A diverged run has ``rms_r = rms_phi = None`` and a
 ``divergence_time``: it is never turned into a number.
 
 Stability edges are found by bisection between the last stable and the first diverged
-grid point, walking away from the nominal value (``alpha = 1``, nominal ``tau_e`` or
-``tau_m``): the edge is the end of the connected stable interval that contains the
-nominal value, resolved to the grid's tolerance.
+grid point, walking away from the base context's value (``alpha = 1``, nominal ``tau_e`` or
+``tau_m`` for :data:`PAPER_CONTEXT`): the edge is the end of the connected stable interval that
+contains that value, resolved to the grid's tolerance.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import math
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Executor
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -33,8 +38,9 @@ from ...controllers.base import command_to_action
 from ...envs.env import RTRobotEnv
 from ...envs.evaluation import evaluate
 from ...errors import SosmcError
+from ...sim.context import Context
 from ...sim.metrics import accumulate_revolutions, revolution_rms, revolution_rms_from_sums
-from ...sim.params import PlantParams
+from ...sim.params import THETA_HAT_NOMINAL, PlantParams
 
 #: Actuator limit used for the reproduction [N, N m]: so high that it never binds (SPEC section 6).
 U_MAX_OFF = (1e6, 1e6)
@@ -43,6 +49,13 @@ U_MAX_OFF = (1e6, 1e6)
 NOMINAL_PLANT = PlantParams()
 TAU_E_NOMINAL = NOMINAL_PLANT.tau_e
 TAU_M_NOMINAL = NOMINAL_PLANT.tau_m
+
+#: The default base context of the reproduction: the benchmark task (SPEC sections 1 to 5: Table 2
+#: plant, noise-free, no delay, the circle, theta_hat(0) = nominal) with the actuator limit off (SPEC 6).
+PAPER_CONTEXT = Context(u_max=U_MAX_OFF)
+
+#: The parameters an experiment sweeps (:meth:`RunSpec.with_param`).
+SWEPT = ("alpha", "tau_e", "tau_m")
 
 #: The paper's adaptation gains, with the line type of its legend.
 PAPER_GAMMAS = (0.0, 1.0, 10.0, 100.0)
@@ -74,6 +87,48 @@ def _same(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-12 * max(abs(a), abs(b))
 
 
+def check_base(base: object) -> Context:
+    """``base`` if it is a :class:`~sosmc_gym.sim.context.Context` that can be the base of a reproduction.
+
+    Raises
+    ------
+    TypeError
+        If ``base`` is not a Context.
+    SosmcError
+        If its path is a :class:`~sosmc_gym.sim.context.CustomPath`: the result files record the base context
+        as JSON, which a path object has not.
+    """
+    if not isinstance(base, Context):
+        raise TypeError(f"the base context must be a sosmc_gym.sim.context.Context, got {type(base).__name__}")
+    base.to_dict()  # SosmcError for a custom path (no JSON form)
+    return base
+
+
+def _common_tau(base: Context, which: str) -> float | None:
+    """The motors' common ``tau_e`` or ``tau_m`` [s] of ``base``; None if the two motors differ in it."""
+    a, b = getattr(base.motor_r, which), getattr(base.motor_phi, which)
+    return a if a == b else None
+
+
+def base_alpha(base: Context) -> float | None:
+    """The ``alpha`` with ``alpha * [15, 5, 25/3] == base.theta_hat0`` bit for bit; None if there is none."""
+    a = base.alpha
+    if a is None or tuple(a * n for n in THETA_HAT_NOMINAL) != base.theta_hat0:
+        return None
+    return a
+
+
+def base_value(base: Context, param: str) -> float:
+    """The value of ``param`` in ``base``: ``alpha`` (1 if ``theta_hat0`` is not a multiple of the nominal)
+    [1], or the radial motor's ``tau_e``/``tau_m`` [s]: the reference point of the edge searches."""
+    if param == "alpha":
+        a = base_alpha(base)
+        return 1.0 if a is None else a
+    if param in ("tau_e", "tau_m"):
+        return float(getattr(base.motor_r, param))
+    raise SosmcError(f"Unknown swept parameter {param!r}. Available: {list(SWEPT)}")
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """One simulation of the reproduction.
@@ -84,80 +139,109 @@ class RunSpec:
         ``"sosmc"`` (the paper's law) or ``"sosmc_modified"`` (without ``- Lambda s_dot``).
     gamma : float
         Adaptation gain scale, ``Gamma = gamma diag(10, 1, 1)`` [SI].
-    alpha : float
-        Initial-estimate scale, ``theta_hat(0) = alpha [15, 5, 25/3]`` [1].
+    alpha : float or None
+        Initial-estimate scale, ``theta_hat(0) = alpha [15, 5, 25/3]`` [1]; None for the base context's
+        ``theta_hat0`` (spelled by its alpha when it is one, so that equal runs share one key).
     tau_e : float or None
-        Electrical motor time constant [s] (``L`` varied); None for the nominal 2.5 ms.
+        Electrical motor time constant of both motors [s] (``L`` varied); None for the base's (2.5 ms).
     tau_m : float or None
-        Mechanical motor time constant [s] (``k_m`` varied); None for the nominal 8.816 ms.
+        Mechanical motor time constant of both motors [s] (``k_m`` varied); None for the base's (8.816 ms).
     n_revolutions : int
-        Episode length in revolutions of the circle (2 s each); the metric is the RMS over the last one.
+        Episode length in revolutions of the path (of the circle: 2 s each); the metric is the RMS over the
+        last one. It replaces the base context's ``n_revolutions``.
+    base : Context
+        The base context (default :data:`PAPER_CONTEXT`); every other feature of the run is its.
     """
 
     controller: str = ORIGINAL
     gamma: float = 0.0
-    alpha: float = 1.0
+    alpha: float | None = 1.0
     tau_e: float | None = None
     tau_m: float | None = None
     n_revolutions: int = 2
+    base: Context = PAPER_CONTEXT
 
     def __post_init__(self) -> None:
         if self.controller not in (ORIGINAL, MODIFIED):
             raise SosmcError(f"Unknown controller {self.controller!r}. Available: {[ORIGINAL, MODIFIED]}")
-        # the nominal value is spelled None, so that equal runs share one key
-        if self.tau_e is not None and _same(self.tau_e, TAU_E_NOMINAL):
-            object.__setattr__(self, "tau_e", None)
-        if self.tau_m is not None and _same(self.tau_m, TAU_M_NOMINAL):
-            object.__setattr__(self, "tau_m", None)
+        check_base(self.base)
+        # the base's value is spelled None (alpha: the base's alpha), so that equal runs share one key
+        if self.alpha is None:
+            object.__setattr__(self, "alpha", base_alpha(self.base))
+        for name in ("tau_e", "tau_m"):
+            value, common = getattr(self, name), _common_tau(self.base, name)
+            if value is not None and common is not None and _same(value, common):
+                object.__setattr__(self, name, None)
         if int(self.n_revolutions) != self.n_revolutions or self.n_revolutions < 1:
             raise SosmcError(f"n_revolutions must be an integer >= 1, got {self.n_revolutions!r}")
 
+    def context(self) -> Context:
+        """The simulated task: the base context with ``n_revolutions``, ``alpha`` (if set) and, for both
+        motors, ``tau_e`` (via ``L``) and ``tau_m`` (via ``k_m``) replaced."""
+        kw: dict[str, Any] = {"n_revolutions": self.n_revolutions}
+        if self.alpha is not None and self.alpha != base_alpha(self.base):
+            kw["alpha"] = self.alpha
+        for name in ("tau_e", "tau_m"):
+            value = getattr(self, name)
+            if value is not None:
+                kw[f"motor_r.{name}"] = kw[f"motor_phi.{name}"] = value
+        return self.base.replace(**kw)
+
     def plant(self) -> PlantParams:
-        """The simulated plant: nominal, with ``tau_e`` (via ``L``) and ``tau_m`` (via ``k_m``) replaced."""
-        p = NOMINAL_PLANT
-        if self.tau_e is not None:
-            p = p.with_tau_e(self.tau_e)
-        if self.tau_m is not None:
-            p = p.with_tau_m(self.tau_m)
-        return p
+        """The simulated plant as :class:`PlantParams` (one motor type: raises if the base's motors differ)."""
+        return self.context().to_plant_params()
 
     def with_param(self, param: str, value: float) -> RunSpec:
         """A copy with ``param`` (``"alpha"``, ``"tau_e"`` or ``"tau_m"``) set to ``value``."""
-        if param not in ("alpha", "tau_e", "tau_m"):
-            raise SosmcError(f"Unknown swept parameter {param!r}. Available: ['alpha', 'tau_e', 'tau_m']")
+        if param not in SWEPT:
+            raise SosmcError(f"Unknown swept parameter {param!r}. Available: {list(SWEPT)}")
         return replace(self, **{param: float(value)})
 
-    def value(self, param: str) -> float:
-        """The value of ``alpha`` [1], ``tau_e`` [s] or ``tau_m`` [s] of this run (nominal resolved)."""
+    def value(self, param: str) -> float | None:
+        """The value of ``alpha`` [1] (None if the base's estimate is no multiple of the nominal),
+        ``tau_e`` [s] or ``tau_m`` [s] of this run (the radial motor's, base resolved)."""
         if param == "alpha":
             return self.alpha
-        if param == "tau_e":
-            return TAU_E_NOMINAL if self.tau_e is None else self.tau_e
-        if param == "tau_m":
-            return TAU_M_NOMINAL if self.tau_m is None else self.tau_m
-        raise SosmcError(f"Unknown swept parameter {param!r}. Available: ['alpha', 'tau_e', 'tau_m']")
+        if param in ("tau_e", "tau_m"):
+            v = getattr(self, param)
+            return float(getattr(self.base.motor_r, param)) if v is None else v
+        raise SosmcError(f"Unknown swept parameter {param!r}. Available: {list(SWEPT)}")
+
+
+def _row(spec: RunSpec, ctx: Context) -> dict[str, Any]:
+    """The spec's columns of a result row (``tau_e``, ``tau_m``: the simulated radial motor's [s])."""
+    return {
+        "controller": spec.controller,
+        "gamma": spec.gamma,
+        "alpha": spec.alpha,
+        "tau_e": ctx.motor_r.tau_e,
+        "tau_m": ctx.motor_r.tau_m,
+        "n_revolutions": spec.n_revolutions,
+    }
+
+
+def make_reference_controller(spec: RunSpec, ctx: Context) -> Any:
+    """The run's SOSMC: ``gamma``, the context's ``theta_hat0`` as initial estimate, its ``u_max``."""
+    return make_controller(spec.controller, gamma=spec.gamma, alpha=1.0 if spec.alpha is None else spec.alpha,
+                           theta_hat0=ctx.theta_hat0, u_max=ctx.u_max)  # fmt: skip
 
 
 def simulate(spec: RunSpec) -> dict[str, Any]:
     """Run one episode and return its result row.
 
     The row has the :data:`CSV_FIELDS` except ``figure``/``source`` (set by the caller),
-    plus ``per_revolution`` (see :func:`sosmc_gym.sim.metrics.revolution_rms`). ``tau_e``, ``tau_m`` are the
-    simulated values [s]; ``rms_r``, ``rms_phi`` [m] are None for a diverged run, whose
+    plus ``per_revolution`` (see :func:`sosmc_gym.sim.metrics.revolution_rms`, revolutions of
+    :attr:`Context.window_steps` samples). ``tau_e``, ``tau_m`` are the simulated values [s]
+    (of the radial motor); ``rms_r``, ``rms_phi`` [m] are None for a diverged run, whose
     ``divergence_time`` [s] and ``reason`` say when and why; ``peak_u_r`` [N] and
     ``peak_u_phi`` [N m] are the largest commands.
     """
-    plant = spec.plant()
-    env = RTRobotEnv(plant=plant, n_revolutions=spec.n_revolutions, u_max=U_MAX_OFF)
-    ctrl = make_controller(spec.controller, gamma=spec.gamma, alpha=spec.alpha, u_max=U_MAX_OFF)
+    ctx = spec.context()
+    env = RTRobotEnv(context=ctx)
+    ctrl = make_reference_controller(spec, ctx)
     res = evaluate(ctrl, env=env)  # binds Ts and u_max of the env to the controller
     return {
-        "controller": spec.controller,
-        "gamma": spec.gamma,
-        "alpha": spec.alpha,
-        "tau_e": plant.tau_e,
-        "tau_m": plant.tau_m,
-        "n_revolutions": spec.n_revolutions,
+        **_row(spec, ctx),
         "rms_r": res.rms_r,
         "rms_phi": res.rms_phi,
         "diverged": bool(res.diverged),
@@ -165,24 +249,24 @@ def simulate(spec: RunSpec) -> dict[str, Any]:
         "reason": res.reason,
         "peak_u_r": float(res.peak_u[0]),
         "peak_u_phi": float(res.peak_u[1]),
-        "per_revolution": revolution_rms(res.series["err"], env.steps_per_revolution),
+        "per_revolution": revolution_rms(res.series["err"], ctx.window_steps),
     }
 
 
 def simulate_many(specs: Sequence[RunSpec], batched: bool = True) -> list[dict[str, Any]]:
     """Result rows of a chunk of specs (the unit of work sent to a worker process).
 
-    With ``batched`` and :mod:`sosmc_gym.envs.vector_env` available, the specs of equal horizon run
-    together in one :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv` (:func:`simulate_batch`),
+    With ``batched`` and :mod:`sosmc_gym.envs.vector_env` available, the specs of equal horizon and
+    base context run together in one :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv` (:func:`simulate_batch`),
     otherwise one by one through :func:`simulate`. Both give the same rows (to round-off,
     ``tests/test_reproduce.py`` checks it).
     """
     if not batched or not HAVE_VECTOR_ENV:
         return [simulate(s) for s in specs]
     out: dict[int, dict[str, Any]] = {}
-    by_horizon: dict[int, list[int]] = {}
+    by_horizon: dict[tuple[int, Context], list[int]] = {}
     for i, s in enumerate(specs):
-        by_horizon.setdefault(s.n_revolutions, []).append(i)
+        by_horizon.setdefault((s.n_revolutions, s.base), []).append(i)
     for idx in by_horizon.values():
         for i, row in zip(idx, simulate_batch([specs[i] for i in idx]), strict=True):
             out[i] = row
@@ -198,21 +282,22 @@ except ImportError:  # pragma: no cover - the vector env ships with the package
 
 
 def simulate_batch(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
-    """:func:`simulate` for many specs of one horizon at once, in a batched environment.
+    """:func:`simulate` for many specs of one horizon and one base context at once, in a batched environment.
 
-    The plants (one per row) step together in :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv`
-    (``u_max = U_MAX_OFF``); the controllers are the batched SOSMC kernel
+    Each row of :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv` gets its spec's context
+    (:meth:`RunSpec.context`: the env honours every feature of it, delay, friction, ``u_max`` and the
+    path included); the controllers are the batched SOSMC kernel
     :func:`~sosmc_gym.controllers.laws.sosmc_step_batch` with one gain row per spec
-    (:meth:`GainParams.as_array`), fed and converted exactly as
+    (:meth:`GainParams.as_array` with the context's ``theta_hat0``), fed and converted exactly as
     :meth:`ReferenceController.predict` does (float64 observations, float32 actions
     ``clip(u / u_max, -1, 1)``). A row is recorded until its first episode ends; the
     errors of the metric are the env's (:attr:`RTRobotVectorEnv.metric_errors`), summed per
-    revolution by :func:`~sosmc_gym.sim.metrics.accumulate_revolutions`.
+    revolution of :attr:`Context.window_steps` samples by :func:`~sosmc_gym.sim.metrics.accumulate_revolutions`.
 
     Parameters
     ----------
     specs : sequence of RunSpec
-        Runs with one common ``n_revolutions``.
+        Runs with one common ``n_revolutions`` and one common ``base`` (so one ``Ts``, ``u_max`` and horizon).
 
     Returns
     -------
@@ -227,26 +312,32 @@ def simulate_batch(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
     n_rev = {s.n_revolutions for s in specs}
     if len(n_rev) != 1:
         raise SosmcError(f"simulate_batch needs one common n_revolutions, got {sorted(n_rev)}")
+    if len({s.base for s in specs}) != 1:
+        raise SosmcError("simulate_batch needs one common base context (group the specs by RunSpec.base)")
     n = len(specs)
-    plants = [s.plant() for s in specs]
-    env = RTRobotVectorEnv(num_envs=n, plant=plants, n_revolutions=specs[0].n_revolutions, u_max=U_MAX_OFF)
+    contexts = [s.context() for s in specs]
+    ctx0 = contexts[0]
+    env = RTRobotVectorEnv(num_envs=n, context=contexts)
     gp = GainParams()
-    gains = np.array([gp.as_array(s.gamma, s.alpha, s.controller == MODIFIED) for s in specs])
+    gains = np.array([
+        gp.as_array(s.gamma, 1.0 if s.alpha is None else s.alpha, s.controller == MODIFIED, c.theta_hat0)
+        for s, c in zip(specs, contexts, strict=True)
+    ])  # fmt: skip
     state = np.zeros((n, N_CTRL_STATE))
     diag = np.zeros((n, N_DIAG))
     fresh = np.ones(n, dtype=np.bool_)
     u = np.zeros((n, 2))
-    u_max = np.asarray(env.u_max)
-    spr, n_steps, n_revs = env.steps_per_revolution, env.n_steps, int(specs[0].n_revolutions)
+    u_max = np.asarray(ctx0.u_max)
+    spr, n_steps, n_revs = ctx0.window_steps, ctx0.n_steps, int(specs[0].n_revolutions)
     sq = np.zeros((n, n_revs + 1, 2))  # sums of squared errors per revolution (the last slot: the final sample)
     peak = np.zeros((n, 2))
     k_last = np.full(n, n_steps)
     end: dict[int, tuple[float | None, float | None, float | None, str]] = {}
     active = np.ones(n, dtype=np.bool_)
-    obs, info = env.reset(seed=0)
+    obs, info = env.reset(seed=[0] * n)  # every row seeded as simulate's evaluate(seed=0): equal sensor noise
     accumulate_revolutions(sq, env.metric_errors, 0, spr, active)
     for k in range(1, n_steps + 1):
-        sosmc_step_batch(np.asarray(obs, dtype=np.float64), state, gains, fresh, env.Ts, u, diag)
+        sosmc_step_batch(np.asarray(obs, dtype=np.float64), state, gains, fresh, ctx0.Ts, u, diag)
         fresh[:] = False
         a = command_to_action(u, u_max)
         a[~active] = 0.0  # finished rows: their (auto-reset) episode is not recorded
@@ -267,16 +358,11 @@ def simulate_batch(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
         if not active.any():
             break
     rows = []
-    for i, (spec, plant) in enumerate(zip(specs, plants, strict=True)):
+    for i, (spec, ctx) in enumerate(zip(specs, contexts, strict=True)):
         rms_r, rms_phi, t_div, reason = end[i]
         per_rev = revolution_rms_from_sums(sq[i], spr, int(k_last[i]))
         rows.append({
-            "controller": spec.controller,
-            "gamma": spec.gamma,
-            "alpha": spec.alpha,
-            "tau_e": plant.tau_e,
-            "tau_m": plant.tau_m,
-            "n_revolutions": spec.n_revolutions,
+            **_row(spec, ctx),
             "rms_r": rms_r,
             "rms_phi": rms_phi,
             "diverged": t_div is not None,
@@ -373,7 +459,19 @@ def get_grid(grid: str | Grid) -> Grid:
     return GRIDS[grid]
 
 
-def plan(grid: Grid, revolutions: int) -> dict[str, list[RunSpec]]:
+#: Relative tolerance with which a base context's value counts as already on a grid (the grids are rounded
+#: to 12 decimals, e.g. the nominal tau_m 8.816326530612245 ms is the grid value 8.816326531 ms).
+GRID_RTOL = 1e-9
+
+
+def _with_point(values: Sequence[float], x: float | None) -> tuple[float, ...]:
+    """``values`` with ``x`` added (sorted) unless ``x`` is None or already there to :data:`GRID_RTOL`."""
+    if x is None or any(abs(v - x) <= GRID_RTOL * max(abs(v), abs(x)) for v in values):
+        return tuple(values)
+    return tuple(sorted((*values, float(x))))
+
+
+def plan(grid: Grid, revolutions: int, base: Context = PAPER_CONTEXT) -> dict[str, list[RunSpec]]:
     """The grid runs of each figure.
 
     Parameters
@@ -382,6 +480,12 @@ def plan(grid: Grid, revolutions: int) -> dict[str, list[RunSpec]]:
         Sweep values.
     revolutions : int
         Horizon of the extended-horizon experiment in revolutions (0: no such experiment).
+    base : Context
+        Base context of every run (default :data:`PAPER_CONTEXT`). Its own ``alpha`` (if ``theta_hat0`` is a
+        multiple of the nominal) and its motors' common ``tau_e``, ``tau_m`` (if the motors share them) are
+        added to the swept values when the grid lacks them (to :data:`GRID_RTOL`), so that every curve
+        passes through the base. Figs. 3 and 4 keep the base's initial estimate (``alpha=None``); the
+        horizon experiment's alphas are the grid's.
 
     Returns
     -------
@@ -389,22 +493,29 @@ def plan(grid: Grid, revolutions: int) -> dict[str, list[RunSpec]]:
         Keys ``fig2`` (alpha, every gamma), ``fig3`` (tau_e), ``fig4`` (tau_m), ``fig5``
         (alpha, both laws, ``fig5_gammas``) and, if ``revolutions > 0``, ``horizon``.
     """
+    check_base(base)
+    alphas = _with_point(grid.alphas, base_alpha(base))
+    tau_es = _with_point(grid.tau_es, _common_tau(base, "tau_e"))
+    tau_ms = _with_point(grid.tau_ms, _common_tau(base, "tau_m"))
     out: dict[str, list[RunSpec]] = {
-        "fig2": [RunSpec(ORIGINAL, g, a) for g in grid.gammas for a in grid.alphas],
-        "fig3": [RunSpec(ORIGINAL, g, 1.0, tau_e=t) for g in grid.gammas for t in grid.tau_es],
-        "fig4": [RunSpec(ORIGINAL, g, 1.0, tau_m=t) for g in grid.gammas for t in grid.tau_ms],
-        "fig5": [RunSpec(c, g, a) for c in (ORIGINAL, MODIFIED) for g in grid.fig5_gammas for a in grid.alphas],
+        "fig2": [RunSpec(ORIGINAL, g, a, base=base) for g in grid.gammas for a in alphas],
+        "fig3": [RunSpec(ORIGINAL, g, None, tau_e=t, base=base) for g in grid.gammas for t in tau_es],
+        "fig4": [RunSpec(ORIGINAL, g, None, tau_m=t, base=base) for g in grid.gammas for t in tau_ms],
+        "fig5": [RunSpec(c, g, a, base=base) for c in (ORIGINAL, MODIFIED) for g in grid.fig5_gammas for a in alphas],
     }
     if revolutions:
         if int(revolutions) != revolutions or revolutions < 2:
             raise SosmcError(f"revolutions must be an integer >= 2 (or 0 to skip), got {revolutions!r}")
         out["horizon"] = [
-            RunSpec(ORIGINAL, g, a, n_revolutions=int(revolutions)) for g in grid.gammas for a in grid.horizon_alphas
+            RunSpec(ORIGINAL, g, a, n_revolutions=int(revolutions), base=base)
+            for g in grid.gammas
+            for a in grid.horizon_alphas
         ]
     return out
 
 
-#: (figure, swept parameter, side of the edge, nominal value) of the bisections.
+#: (figure, swept parameter, side of the edge, nominal value) of the bisections; with another base context
+#: than :data:`PAPER_CONTEXT` the reference value is the base's (:func:`base_value`).
 EDGE_SEARCHES = (
     ("fig2", "alpha", "lower", 1.0),
     ("fig5", "alpha", "lower", 1.0),
@@ -523,10 +634,18 @@ def bisect_edge(task: EdgeTask) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     return edge, rows
 
 
-def edge_tasks(grid: Grid, rows_by_figure: dict[str, list[dict[str, Any]]]) -> list[EdgeTask]:
-    """One :class:`EdgeTask` per curve and :data:`EDGE_SEARCHES` entry, bracketed by the grid rows."""
+def edge_tasks(
+    grid: Grid, rows_by_figure: dict[str, list[dict[str, Any]]], base: Context = PAPER_CONTEXT
+) -> list[EdgeTask]:
+    """One :class:`EdgeTask` per curve and :data:`EDGE_SEARCHES` entry, bracketed by the grid rows.
+
+    The stable interval is the one containing the base context's value of the parameter
+    (:func:`base_value`); the bisection runs are ``base``'s, with the base's initial estimate for the
+    tau edges.
+    """
     tasks = []
-    for figure, param, side, x_ref in EDGE_SEARCHES:
+    for figure, param, side, _nominal in EDGE_SEARCHES:
+        x_ref = base_value(base, param)
         curves: dict[tuple[str, float], list[dict[str, Any]]] = {}
         for r in rows_by_figure.get(figure, []):
             curves.setdefault(curve_key(r), []).append(r)
@@ -537,7 +656,7 @@ def edge_tasks(grid: Grid, rows_by_figure: dict[str, list[dict[str, Any]]]) -> l
             tasks.append(
                 EdgeTask(
                     figure=figure,
-                    base=RunSpec(controller, gamma, 1.0),
+                    base=RunSpec(controller, gamma, None, base=base),
                     param=param,
                     side=side,
                     x_stable=x_s,
@@ -650,5 +769,7 @@ def run_edges(
 
 
 def spec_dict(spec: RunSpec) -> dict[str, Any]:
-    """A spec as a plain dict (for provenance)."""
-    return asdict(spec)
+    """A spec as a plain JSON-ready dict (for provenance); ``base`` in its JSON form (``Context.to_dict``)."""
+    d = {f.name: getattr(spec, f.name) for f in fields(spec) if f.name != "base"}
+    d["base"] = spec.base.to_dict()
+    return d

@@ -172,19 +172,19 @@ def sweep_figure(
     return _to_png(fig)
 
 
-def fig2(rows: Sequence[Row]) -> bytes:
-    """Fig. 2: RMS against the initial estimate scale alpha, for each gamma."""
+def fig2(rows: Sequence[Row], nominal: float = 1.0) -> bytes:
+    """Fig. 2: RMS against the initial estimate scale alpha, for each gamma (``nominal``: the base's alpha)."""
     return sweep_figure(
         rows,
         "alpha",
         "Fig. 2: RMS against initial parameter estimates (SOSMC)",
         f"initial estimate scale {_ALPHA}  (theta_hat(0) = {_ALPHA} · theta_nom)",
-        nominal=1.0,
+        nominal=nominal,
     )
 
 
-def fig3(rows: Sequence[Row]) -> bytes:
-    """Fig. 3: RMS against the electrical time constant tau_e (L varied)."""
+def fig3(rows: Sequence[Row], nominal: float = TAU_E_NOMINAL) -> bytes:
+    """Fig. 3: RMS against the electrical time constant tau_e (L varied; ``nominal``: the base's) [s]."""
     return sweep_figure(
         rows,
         "tau_e",
@@ -192,12 +192,12 @@ def fig3(rows: Sequence[Row]) -> bytes:
         "τ_e [ms]",
         x_scale=1e3,
         log_x=True,
-        nominal=TAU_E_NOMINAL,
+        nominal=nominal,
     )
 
 
-def fig4(rows: Sequence[Row]) -> bytes:
-    """Fig. 4: RMS against the mechanical time constant tau_m (k_m varied)."""
+def fig4(rows: Sequence[Row], nominal: float = TAU_M_NOMINAL) -> bytes:
+    """Fig. 4: RMS against the mechanical time constant tau_m (k_m varied; ``nominal``: the base's) [s]."""
     return sweep_figure(
         rows,
         "tau_m",
@@ -205,12 +205,12 @@ def fig4(rows: Sequence[Row]) -> bytes:
         "τ_m [ms]",
         x_scale=1e3,
         log_x=True,
-        nominal=TAU_M_NOMINAL,
+        nominal=nominal,
     )
 
 
-def fig5(rows: Sequence[Row]) -> bytes:
-    """Fig. 5: original against modified SOSMC (black against red), gamma line types."""
+def fig5(rows: Sequence[Row], nominal: float = 1.0) -> bytes:
+    """Fig. 5: original against modified SOSMC (black against red), gamma line types (``nominal``: base alpha)."""
 
     def style(controller: str, gamma: float) -> tuple[str, str, str]:
         law = "modified" if controller == MODIFIED else "original"
@@ -221,7 +221,7 @@ def fig5(rows: Sequence[Row]) -> bytes:
         "alpha",
         "Fig. 5: original against modified SOSMC (without -Lambda s_dot)",
         f"initial estimate scale {_ALPHA}",
-        nominal=1.0,
+        nominal=nominal,
         style=style,
     )
 
@@ -271,9 +271,15 @@ def horizon(per_rev: Sequence[Row]) -> bytes:
     return _to_png(fig)
 
 
-def render(figure: str, rows: Sequence[Row]) -> bytes:
-    """The PNG of ``figure`` (``"fig2"`` .. ``"fig5"``, ``"horizon"``) from its rows (picklable, for a pool)."""
+def render(figure: str, rows: Sequence[Row], nominal: float | None = None) -> bytes:
+    """The PNG of ``figure`` (``"fig2"`` .. ``"fig5"``, ``"horizon"``) from its rows (picklable, for a pool).
+
+    ``nominal`` marks the base context's value of the swept parameter (default: the paper's nominal;
+    ignored by ``"horizon"``).
+    """
     funcs = {"fig2": fig2, "fig3": fig3, "fig4": fig4, "fig5": fig5, "horizon": horizon}
     if figure not in funcs:
         raise ValueError(f"Unknown figure {figure!r}. Available: {sorted(funcs)}")
-    return funcs[figure](rows)
+    if nominal is None or figure == "horizon":
+        return funcs[figure](rows)
+    return funcs[figure](rows, nominal)

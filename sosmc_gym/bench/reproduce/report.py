@@ -44,6 +44,48 @@ def claims_table(claims: Sequence[ClaimResult]) -> str:
     )
 
 
+def _base(meta: dict[str, Any]) -> Any:
+    """The base context of ``meta`` (``meta["context"]``, a ``Context.to_dict``), or the paper's."""
+    from .experiments import PAPER_CONTEXT
+
+    d = meta.get("context")
+    if d is None:
+        return PAPER_CONTEXT
+    from ...sim.context import Context
+
+    return Context.from_dict(d)
+
+
+def _limit_off(meta: dict[str, Any]) -> bool:
+    from .experiments import U_MAX_OFF
+
+    return tuple(meta["u_max"]) == tuple(U_MAX_OFF)
+
+
+def _context_line(meta: dict[str, Any]) -> str:
+    """``- Base context: ...``: the paper's task, or the features in which the base differs from it."""
+    from .experiments import PAPER_CONTEXT
+
+    ref = PAPER_CONTEXT.features()
+    diff = [f"{k} = {v!r}" for k, v in _base(meta).features().items() if k != "n_revolutions" and ref.get(k) != v]
+    if not diff:
+        return (
+            "- Base context (`context.json`): the paper's task (Table 2 plant, the circle, noise-free, no "
+            "delay, theta_hat(0) = nominal; the runs vary alpha, gamma, tau_e, tau_m and the law)."
+        )
+    return (
+        "- Base context (`context.json`): the paper's task with "
+        + ", ".join(diff)
+        + " (the runs vary alpha, gamma, tau_e, tau_m and the law around it)."
+    )
+
+
+def _window_text(meta: dict[str, Any]) -> str:
+    """The metric window of the two-revolution runs, ``k = 200 .. 399`` for the paper's task."""
+    ctx = _base(meta).replace(n_revolutions=2)
+    return f"k = {ctx.n_steps - ctx.window_steps} .. {ctx.n_steps - 1}"
+
+
 def render_report(
     claims: Sequence[ClaimResult],
     edges: Sequence[dict[str, Any]],
@@ -63,7 +105,7 @@ def render_report(
         Provenance: ``command``, ``version``, ``grid``, ``revolutions``, ``workers``,
         ``n_grid_runs``, ``n_bisection_runs``, ``wall_time`` [s], ``load_before``,
         ``load_after`` (1-minute load averages), ``peak_u`` (largest stable command [N, N m]),
-        ``u_max`` [N, N m], ``date``.
+        ``u_max`` [N, N m], ``date``, ``context`` (the base context, ``Context.to_dict``; default the paper's).
     figures : sequence of str
         PNG file names written next to the report.
     csv_files : sequence of str
@@ -83,14 +125,16 @@ def render_report(
         + ", bisection runs through `evaluate()` on `RTRobotEnv`.",
         f"- Wall time: **{m['wall_time']:.1f} s** ({m['sim_time']:.1f} s of simulation; load average "
         f"{m['load_before']:.2f} before, {m['load_after']:.2f} after, on {m['cpus']} CPUs).",
-        f"- Actuator limit off: u_max = {m['u_max'][0]:.0e} N, {m['u_max'][1]:.0e} N m. The largest command "
+        _context_line(m),
+        ("- Actuator limit off: " if _limit_off(m) else "- Actuator limit of the base context: ")
+        + f"u_max = {m['u_max'][0]:.0e} N, {m['u_max'][1]:.0e} N m. The largest command "
         f"of any stable run was {m['peak_u'][0]:.4g} N and {m['peak_u'][1]:.4g} N m; "
         + (
             "no run reached the limit."
             if not m["n_at_limit"]
             else f"{m['n_at_limit']} runs reached the limit ({m['n_at_limit_stable']} of them stable)."
         ),
-        "- Metric: RMS over the second revolution, k = 200 .. 399 (over the last revolution for the extended "
+        f"- Metric: RMS over the second revolution, {_window_text(m)} (over the last revolution for the extended "
         "horizon). A run diverged when a state is not finite, |r_d - r| > 0.25 m or |phi_d - phi| > 1 rad; "
         "a diverged run has no RMS and its curve stops there (crosses in the figures).",
         f"- Extended horizon: {m['revolutions']} revolutions"
