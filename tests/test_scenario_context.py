@@ -287,6 +287,24 @@ def test_relearned_ilc_starts_from_the_contexts_estimate():
     assert _build_ilc(get_scenario("alpha_2"), n_trials=0).base_alpha == 2.0
 
 
+@pytest.mark.slow
+def test_ilc_warm_start_runs_from_theta_hat_start():
+    """The warm start is one adaptive SOSMC episode from theta_hat_start: its final estimate is the learned one."""
+    from sosmc_gym.policies.ilc import ILCPolicy
+
+    sc = one_wrong()
+    policy = ILCPolicy(theta_hat_start=ONE_WRONG.theta_hat0)
+    policy.learn(env=sc.make_env(), n_trials=0, seed=3)
+    ref = AdaptiveSOSMC(gamma=policy.warm_start_gamma, theta_hat0=ONE_WRONG.theta_hat0)
+    evaluate(ref, sc.make_env(), seed=3)
+    np.testing.assert_allclose(policy.theta_hat0, ref.theta_hat, rtol=1e-12)
+    from_alpha = AdaptiveSOSMC(gamma=policy.warm_start_gamma)
+    evaluate(from_alpha, sc.make_env(), seed=3)
+    assert not np.allclose(policy.theta_hat0, from_alpha.theta_hat, rtol=1e-3)  # not the nominal start's
+    with pytest.raises(SosmcError, match="theta_hat_start must be 3 finite numbers"):
+        ILCPolicy(theta_hat_start=(1.0, 2.0))
+
+
 USER_MODULE = '''
 import numpy as np
 
