@@ -33,10 +33,7 @@ def test_env_arguments_table_matches_signature():
     for name in names:
         default = sig.parameters[name].default
         documented = table[name]
-        if name == "plant":
-            assert documented == "PlantParams()"
-        else:
-            assert documented == _norm(default), f"{name}: table says {documented}, signature {default!r}"
+        assert documented == _norm(default), f"{name}: table says {documented}, signature {default!r}"
 
 
 PUBLIC_MODULES = [dynamics, integrate, trajectories, params, controllers.regressors, controllers.laws]

@@ -103,7 +103,8 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ``Box(-1e6, 1e6, (14,), float32)`` (entries clipped to that range; a run diverges long before);
     names in ``OBS_NAMES``. ``q``, ``q_dot`` are the
-    measurements (noisy and quantized if configured); the motor states are not observed.
+    measurements (noisy and quantized if configured, and those of sample ``max(k - delay, 0)`` with a
+    measurement delay); the reference entries are never delayed; the motor states are not observed.
 
     | Num | Observation | Min | Max | Unit |
     |-----|-------------|-----|-----|------|
@@ -136,8 +137,8 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Starting State
 
-    ``q(0) = q_d(0)``, ``q_dot(0) = 0``, ``f(0) = 0`` (SPEC section 1); ``reset(options=...)``
-    may override ``q0`` and ``q_dot0``.
+    ``q(0) = q_d(0) + dq0``, ``q_dot(0) = q_dot0``, ``f(0) = 0`` with the context's offsets (0 by
+    default: SPEC sections 1 and 7); ``reset(options=...)`` may override ``q0`` and ``q_dot0``.
 
     ## Episode End
 
@@ -150,20 +151,26 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
 
     | Parameter | Type | Default | Unit | Description |
     |-----------|------|---------|------|-------------|
-    | plant | PlantParams | PlantParams() | - | simulated plant (Table 2) |
-    | rigid | bool or None | None | - | override ``plant.rigid`` (no motor dynamics) |
-    | trajectory | CartesianPath or str | "circle" | - | desired path, or a name in ``TRAJECTORIES`` |
-    | n_revolutions | float | 2.0 | - | episode length in revolutions of the path (<= MAX_EPISODE_STEPS samples) |
-    | Ts | float | 0.01 | s | sample time |
-    | u_max | tuple of float | (250.0, 1000.0) | N, N m | actuator limit and action scale |
-    | noise_std | tuple of float | (0.0, 0.0, 0.0, 0.0) | m, rad, m/s, rad/s | noise std of r, phi, r_dot, phi_dot |
-    | quantization | tuple of float | (0.0, 0.0) | m, rad | encoder resolution of r, phi (0: none) |
+    | plant | PlantParams | None | - | older form: simulated plant (Table 2 if None); a Context here is ``context`` |
+    | rigid | bool or None | None | - | no motor dynamics (default: ``plant.rigid``, else False) |
+    | trajectory | CartesianPath or str | None | - | older form: desired path, or a name in ``TRAJECTORIES`` (circle) |
+    | n_revolutions | float | None | - | older form: episode length in revolutions of the path (2) |
+    | Ts | float | None | s | older form: sample time (0.01) |
+    | u_max | tuple of float | None | N, N m | older form: actuator limit and action scale ((250, 1000)) |
+    | noise_std | tuple of float | None | m, rad, m/s, rad/s | older form: noise std of r, phi, r_dot, phi_dot (0) |
+    | quantization | tuple of float | None | m, rad | older form: encoder resolution of r, phi (0: none) |
     | rtol | float | 5e-05 | - | integrator relative tolerance |
     | atol | float | 1e-08 | SI | integrator absolute tolerance |
     | reward_length_scale | float | 0.0001 | m | length scale of the tracking reward |
     | reward_clip | float or None | None | - | cap of the per-step tracking cost |
     | control_cost_weight | float | 0.0 | - | weight of ``|a|^2`` |
     | render_mode | str or None | None | - | see ``metadata["render_modes"]`` |
+    | context | Context or None | None | - | the whole task (a :class:`~sosmc_gym.sim.context.Context`) |
+
+    ``context`` holds every physical and task feature (plant, one motor per joint, friction,
+    disturbance, sensor, delay, ``u_max``, ``Ts``, initial offset, path, episode length; see
+    :mod:`sosmc_gym.sim.context`); the older keywords build one (giving both is an error). The
+    controllers' initial estimate ``context.theta_hat0`` is for the policy: the env has no controller.
 
     ## Info
 
@@ -175,7 +182,8 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
 
-    - v0: initial release (the benchmark of SPEC sections 1 to 5).
+    - v0: initial release (the benchmark of SPEC sections 1 to 5); contexts (SPEC section 7) added
+      without changing any default result.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 100}  # noqa: RUF012
