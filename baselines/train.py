@@ -62,14 +62,26 @@ from sosmc_gym.errors import SosmcError
 from sosmc_gym.files import ResultDir, atomic_write, check_dir_path, claim_dir, holds_anything
 
 
-def eval_scenarios(randomize: bool) -> list[Any]:
+def eval_scenarios(randomize: bool, context: Any = None) -> list[Any]:
     """The benchmark scenarios of the periodic evaluation: the nominal one, or with ``--randomize``
-    every fixed scenario of the leaderboard suite and the draws of its randomized set."""
-    from sosmc_gym.bench.scenarios import SCENARIOS, expand
+    every fixed scenario of the leaderboard suite and the draws of its randomized set; with ``--context``
+    also the scenario ``"context"`` of the training context."""
+    from sosmc_gym.bench.scenarios import SCENARIOS, Scenario, expand
 
     if not randomize:
-        return list(expand(SCENARIOS["nominal"]))
-    return [sc for s in SCENARIOS.values() for sc in expand(s)]
+        out = list(expand(SCENARIOS["nominal"]))
+    else:
+        out = [sc for s in SCENARIOS.values() for sc in expand(s)]
+    if context is not None:
+        out.append(Scenario("context", "the training context (--context)", context=context))
+    return out
+
+
+def _context_file(text: str) -> Any:
+    """``--context``: the Context of a JSON file (:func:`sosmc_gym.bench.sweep.spec.read_context_file`)."""
+    from sosmc_gym.bench.sweep.spec import read_context_file
+
+    return read_context_file(text)
 
 
 def resolve_trajectory(spec: Any) -> Any:
@@ -240,7 +252,7 @@ def build_callbacks(args: argparse.Namespace, out: Path, metadata: dict[str, Any
 
     from sosmc_gym.policies.agents import LoadedAgent
 
-    evaluator = _Evaluator(eval_scenarios(args.randomize))
+    evaluator = _Evaluator(eval_scenarios(args.randomize, getattr(args, "context", None)))
 
     class BenchmarkEval(BaseCallback):
         """Evaluate rms_r, rms_phi every ``eval_freq`` steps; keep the best model."""
@@ -328,6 +340,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vec", choices=("dummy", "subproc"), default="dummy",
                    help="SB3 VecEnv: the env is cheap, so the in-process DummyVecEnv is usually fastest")
     p.add_argument("--randomize", action="store_true", help="domain randomization (theta, tau_e, tau_m, alpha)")
+    p.add_argument("--context", type=checked(_context_file, "context file"), default=None, metavar="FILE.json",
+                   help="train on this context (a Context.to_json file) instead of the default task; it is also "
+                        "evaluated (scenario 'context'); not with --randomize")  # fmt: skip
     p.add_argument("--set", action="append", type=checked(check_override, "KEY=VALUE"), default=[],
                    metavar="KEY=VALUE",
                    help="override a model hyperparameter (JSON value), e.g. --set learning_rate=1e-4; "
@@ -496,6 +511,13 @@ def run(
         _check(option, value, int_range(1, 10**10))
     if args.resume is not None and not Path(args.resume).is_file():
         raise SosmcError(f"--resume checkpoint not found: {str(args.resume)!r}")
+    context = getattr(args, "context", None)
+    if context is not None and args.randomize:
+        raise SosmcError("--context and --randomize cannot be combined (domain randomization draws its plants "
+                         "around the default task)")  # fmt: skip
+    if context is not None and context.alpha is None:
+        raise SosmcError(f"--context: the base controller and the evaluation's reference take theta_hat0 = "
+                         f"alpha * [15, 5, 25/3]; theta_hat0={context.theta_hat0} is not one")  # fmt: skip
     _check_device(args.device)
     if args.save_to is not None:  # refused now, not after the training
         save_to_targets(args.save_to, force=bool(getattr(args, "force", False)))
@@ -531,7 +553,10 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
     set_random_seed(args.seed)
 
     wrappers = wrappers_spec(args.residual, tuple(args.scale), args.gamma_base)
-    env_kwargs = dict(hp["env"])
+    context = getattr(args, "context", None)
+    if context is not None and wrappers["residual"] is not None:
+        wrappers["residual"]["base_kwargs"]["alpha"] = float(context.alpha)  # the context's initial estimate
+    env_kwargs = dict(hp["env"]) if context is None else {**hp["env"], "context": context}  # not in the metadata
     n_envs = hp["n_envs"]
     variants = [dict(DR_ENV_VARIANTS[i % len(DR_ENV_VARIANTS)]) if args.randomize else {} for i in range(n_envs)]
     fns = [make_env_fn(wrappers, {**env_kwargs, **variants[i]}, args.randomize, args.seed * 1000 + i,
@@ -561,7 +586,7 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
         "timesteps": 0,
         "requested_timesteps": args.timesteps,
         "n_envs": n_envs,
-        "train_env": {"id": "RTRobot-v0", **env_kwargs},
+        "train_env": {"id": "RTRobot-v0", **hp["env"], **({} if context is None else {"context": context.to_dict()})},
         "eval_env": {"id": "RTRobot-v0", "kwargs": {}},
         "versions": versions(),
         "git_commit": git_commit(),

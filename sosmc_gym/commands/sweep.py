@@ -5,6 +5,10 @@ Example (a residual-PPO sweep over two learning rates, three seeds, on a local R
     sosmc-gym sweep --algo ppo --residual sosmc --seeds 0 1 2 --timesteps 200000 \\
         --grid learning_rate=1e-4,3e-4 --out runs/sweeps/lr
 
+``--context FILE.json`` gives the task every trial trains on (and is evaluated on, besides the suite);
+a ``--grid`` key naming a context feature varies it around that base (``--grid delay=0,1``,
+``--grid friction_r.F_v=0,20``, ``--grid alpha=0.5,1``).
+
 Every trial is evaluated on the leaderboard suite; ``<out>/summary.md`` holds, per
 configuration, the mean with its 95 % bootstrap confidence interval over the seeds and the
 IQM, ``<out>/plots/`` one plot per metric. See ``docs/ray.md`` ("Ray and sweeps").
@@ -19,9 +23,42 @@ from typing import TYPE_CHECKING
 from ..argtypes import SEED, WORKERS, checked, float_range, int_range, nonempty_path, nonempty_str
 from ..baselines.hyperparams import N_ENVS, TIMESTEPS, check_grid_axis, check_override
 from ..errors import SosmcError
+from .reproduce import context_file
 
 if TYPE_CHECKING:
     from ..bench.sweep.spec import SweepSpec
+
+
+def grid_axis(text: str) -> str:
+    """An argparse ``type=``: ``KEY=V1,V2,...``, a context-feature axis or a hyperparameter axis.
+
+    A key naming a context feature (:func:`~sosmc_gym.bench.sweep.spec.is_context_axis`) has each value
+    checked on the default context (``Context.replace``: an unknown name lists the valid ones; the base
+    context is applied when the spec is built); any other key is a hyperparameter
+    (:func:`~sosmc_gym.baselines.hyperparams.check_grid_axis`).
+    """
+    from ..bench.sweep.spec import check_context_features, is_context_axis, parse_grid_axis
+    from ..sim.context import Context
+
+    key = text.partition("=")[0].strip()
+    try:
+        if not is_context_axis(key):
+            try:
+                return check_grid_axis(text)
+            except SosmcError as exc:
+                if "unknown hyperparameter" not in str(exc):
+                    raise
+                raise SosmcError(f"{exc}; or a context feature (e.g. 'delay', 'friction_r.F_v', "
+                                 "'motor_phi.tau_e', 'alpha': sosmc_gym.sim.context.feature_names())") from None
+        key, values = parse_grid_axis(text)
+        for v in values:
+            check_context_features(Context(), {key: v}, f"grid axis {key!r}")
+    except (ValueError, TypeError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+grid_axis.__name__ = "KEY=V1,V2"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -36,9 +73,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timesteps", type=TIMESTEPS, default=100_000, help="training environment steps per trial")
     p.add_argument("--chunks", type=int_range(1, 1000), default=4,
                    help="evaluations + checkpoints per trial (training is split into this many chunks)")
-    p.add_argument("--grid", action="append", type=checked(check_grid_axis, "KEY=V1,V2"), default=[],
-                   metavar="KEY=V1,V2",
-                   help="hyperparameter axis (repeatable; JSON values), e.g. --grid learning_rate=1e-4,3e-4")
+    p.add_argument("--grid", action="append", type=grid_axis, default=[], metavar="KEY=V1,V2",
+                   help="hyperparameter or context-feature axis (repeatable; JSON values), e.g. "
+                   "--grid learning_rate=1e-4,3e-4 or --grid delay=0,1")
+    p.add_argument("--context", type=context_file, default=None, metavar="FILE.json",
+                   help="base context of every trial (a Context.to_json file): its training task, also "
+                   "evaluated besides the suite; context axes of --grid vary it")
     p.add_argument("--set", action="append", type=checked(check_override, "KEY=VALUE"), default=[],
                    metavar="KEY=VALUE",
                    help="hyperparameter of every trial (repeatable; JSON value), e.g. --set n_epochs=5")
@@ -86,6 +126,7 @@ def build_spec(args: argparse.Namespace) -> SweepSpec:
         n_envs=args.n_envs,
         randomize=args.randomize,
         scenarios=scenarios,
+        context=args.context,
     )
 
 
@@ -93,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from ..bench.sweep.results import METRICS
+    from ..bench.sweep.results import CONTEXT_METRICS, METRICS
     from ..bench.sweep.run import run_sweep
 
     spec = build_spec(args)
@@ -114,12 +155,12 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     if not console.is_terminal:  # piped or captured: the full table, without wrapping
         console = Console(width=max(console.width, 160))
-    labels = {k: lab for k, lab, _ in METRICS}
+    labels = {k: lab for k, lab, _ in (*METRICS, *CONTEXT_METRICS)}
     table = Table(title=f"sweep results: mean [95 % bootstrap CI] (IQM) over seeds; wall time "
                         f"{report['wall_time_s']:.1f} s")
     table.add_column("configuration")
     table.add_column("seeds ok", justify="right")
-    shown = ("score", "rms_nominal", "n_diverged")
+    shown = ("score", "rms_nominal", "n_diverged", *(("rms_context", "ratio_context") if spec.has_context else ()))
     for m in shown:
         table.add_column(labels[m], justify="right")
     for g, per in report["summary"].items():

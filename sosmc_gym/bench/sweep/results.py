@@ -2,8 +2,9 @@
 
 Files written by :func:`write_results` into the sweep folder:
 
-- ``results.json``: the spec, the backend, the reference results, every trial (its config,
-  status, attempts, final metrics and history) and the per-configuration summaries;
+- ``results.json``: the spec, the base context (``"context"``, :meth:`Context.to_dict`), the backend,
+  the reference results, every trial (its config, status, attempts, final metrics and history) and
+  the per-configuration summaries; a sweep with a context also has the :data:`CONTEXT_METRICS`;
 - ``trials.csv``: one row per trial (seed) with the final metrics;
 - ``summary.csv`` and ``summary.md``: one row per (configuration, metric) with n, mean,
   95 % bootstrap CI, IQM, median, std (see :mod:`sosmc_gym.bench.sweep.stats`);
@@ -35,6 +36,22 @@ METRICS: tuple[tuple[str, str, bool], ...] = (
 )
 
 
+#: Metrics of a sweep with a context (:attr:`SweepSpec.has_context`): the trial's own task, besides the suite.
+CONTEXT_METRICS: tuple[tuple[str, str, bool], ...] = (
+    ("rms_context", "RMS hypot(rms_r, rms_phi) on the trial's context [m]", True),
+    ("ratio_context", "RMS / SOSMC gamma=100's on the trial's context", True),
+)
+
+
+def metrics_for(spec: Any) -> tuple[tuple[str, str, bool], ...]:
+    """The metrics of ``spec``'s tables: :data:`METRICS`, plus :data:`CONTEXT_METRICS` if it has a context."""
+    return METRICS + CONTEXT_METRICS if spec.has_context else METRICS
+
+
+def _labels() -> dict[str, str]:
+    return {k: lab for k, lab, _ in (*METRICS, *CONTEXT_METRICS)}
+
+
 def trial_record(config: dict[str, Any], metrics: dict[str, Any] | None, error: str = "",
                  history: Sequence[dict[str, Any]] = ()) -> dict[str, Any]:
     """One trial's entry of ``results.json`` (``config``: a :meth:`TrialConfig.to_dict`)."""
@@ -53,12 +70,13 @@ def _value(record: dict[str, Any], key: str) -> float | None:
     return None if v is None else float(v)
 
 
-def summarize_groups(records: Sequence[dict[str, Any]], groups: Sequence[str]) -> dict[str, dict[str, Summary]]:
+def summarize_groups(records: Sequence[dict[str, Any]], groups: Sequence[str],
+                     metrics: Sequence[tuple[str, str, bool]] = METRICS) -> dict[str, dict[str, Summary]]:
     """``{group: {metric: Summary}}`` over the seeds of each group (finished trials only)."""
     out: dict[str, dict[str, Summary]] = {}
     for g in groups:
         mine = [r for r in records if r["group"] == g]
-        out[g] = {key: summarize([_value(r, key) for r in mine]) for key, _, _ in METRICS}
+        out[g] = {key: summarize([_value(r, key) for r in mine]) for key, _, _ in metrics}
     return out
 
 
@@ -94,7 +112,7 @@ def _csv(rows: Sequence[dict[str, Any]], header: Sequence[str]) -> str:
 def render_markdown(summaries: dict[str, dict[str, Summary]], metrics: Sequence[str] = ("score", "rms_nominal",
                                                                                           "n_diverged")) -> str:
     """A Markdown table: one row per configuration, ``mean [95 % CI] (IQM)`` per metric."""
-    labels = {k: lab for k, lab, _ in METRICS}
+    labels = _labels()
     head = ["configuration", "seeds", *[labels[m] for m in metrics]]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for g, per in summaries.items():
@@ -113,7 +131,7 @@ def plot_metric(records: Sequence[dict[str, Any]], summaries: dict[str, dict[str
     """One figure: per configuration, the seeds, the mean with its 95 % CI and the IQM."""
     from matplotlib.figure import Figure
 
-    label = next(lab for k, lab, _ in METRICS if k == key)
+    label = _labels()[key]
     groups = list(summaries)
     fig = Figure(figsize=(max(4.0, 1.3 * len(groups) + 2), 3.6), layout="constrained")
     ax = fig.add_subplot()
@@ -127,7 +145,7 @@ def plot_metric(records: Sequence[dict[str, Any]], summaries: dict[str, dict[str
             ax.errorbar([i + 0.15], [s.mean], yerr=[[lo], [hi]], fmt="s", color="C0", capsize=4,
                         label="mean, 95 % bootstrap CI" if i == 0 else None)
             ax.plot([i + 0.3], [s.iqm], "D", color="C1", ms=5, label="IQM" if i == 0 else None)
-    if key == "score":
+    if key in ("score", "ratio_context"):
         ax.axhline(1.0, color="k", lw=0.8, ls="--", label="SOSMC gamma=100")
     ax.set_xticks(range(len(groups)), groups, rotation=20, ha="right", fontsize=8)
     ax.set_ylabel(key, fontsize=8)
@@ -160,12 +178,14 @@ def write_results(out_dir: Path, report: dict[str, Any], plots: bool = True) -> 
     out_dir.mkdir(parents=True, exist_ok=True)
     records = report["trials"]
     summaries = {g: {k: Summary(**s) for k, s in per.items()} for g, per in report["summary"].items()}
+    present = {k for per in summaries.values() for k in per}
+    metrics = [m for m in (*METRICS, *CONTEXT_METRICS) if m[0] in present or m in METRICS]
     written = []
     p = out_dir / "results.json"
     atomic_write(p, json.dumps(_finite_or_none(report), indent=1))
     written.append(p)
-    trial_header = ["trial", "group", "seed", "status", "attempts", "timesteps", *[k for k, _, _ in METRICS], "error"]
-    rows = [{**r, **{k: r["metrics"].get(k) for k, _, _ in METRICS}} for r in records]
+    trial_header = ["trial", "group", "seed", "status", "attempts", "timesteps", *[k for k, _, _ in metrics], "error"]
+    rows = [{**r, **{k: r["metrics"].get(k) for k, _, _ in metrics}} for r in records]
     p = out_dir / "trials.csv"
     atomic_write(p, _csv(rows, trial_header))
     written.append(p)
@@ -174,14 +194,24 @@ def write_results(out_dir: Path, report: dict[str, Any], plots: bool = True) -> 
                                                    "median", "std"]))
     written.append(p)
     p = out_dir / "summary.md"
-    atomic_write(p, render_markdown(summaries))
+    shown = ("score", "rms_nominal", "n_diverged", *(k for k, _, _ in CONTEXT_METRICS if k in present))
+    atomic_write(p, render_markdown(summaries, shown))
     written.append(p)
     if plots:
-        for key, _, _ in METRICS:
-            if any(s[key].n for s in summaries.values()):
+        for key, _, _ in metrics:
+            if any(s[key].n for s in summaries.values() if key in s):
                 written.append(plot_metric(records, summaries, key, out_dir / "plots" / f"{key}.png"))
     return written
 
 
-__all__ = ["METRICS", "plot_metric", "render_markdown", "summarize_groups", "summary_rows", "trial_record",
-           "write_results"]
+__all__ = [
+    "CONTEXT_METRICS",
+    "METRICS",
+    "metrics_for",
+    "plot_metric",
+    "render_markdown",
+    "summarize_groups",
+    "summary_rows",
+    "trial_record",
+    "write_results",
+]

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import SosmcError
-from .results import summarize_groups, trial_record, write_results
+from .results import metrics_for, summarize_groups, trial_record, write_results
 from .spec import SweepSpec, TrialConfig
 from .trial import local_trial, suite_reference, trial_slug, tune_trainable
 
@@ -225,8 +225,8 @@ def run_sweep(
     Returns
     -------
     dict
-        The report written to ``results.json`` (``spec``, ``backend``, ``reference``,
-        ``trials``, ``summary``, ``wall_time_s``).
+        The report written to ``results.json`` (``spec``, ``context``: the base context the trials' tasks
+        are built on, ``Context.to_dict``, ``backend``, ``reference``, ``trials``, ``summary``, ``wall_time_s``).
     """
     from ..backends import BACKENDS, LocalBackend, RayBackend, init_ray
 
@@ -264,9 +264,10 @@ def run_sweep(
 
             ray.shutdown()
     wall = time.perf_counter() - t0
-    summaries = summarize_groups(records, spec.groups())
+    summaries = summarize_groups(records, spec.groups(), metrics_for(spec))
     report = {
         "spec": spec.to_dict(),
+        "context": spec.base_context().to_dict(),
         "backend": info,
         "max_failures": max_failures,
         "reference": reference.to_dict(),

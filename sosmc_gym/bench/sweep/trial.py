@@ -16,6 +16,11 @@ so an interrupted or failed trial loses at most one chunk of training. The Ray T
 trainable (:func:`tune_trainable`) reports through :func:`ray.tune.report`, the local
 backend (:func:`local_trial`) keeps the checkpoints in the trial's folder.
 
+A trial with a context (:meth:`~sosmc_gym.bench.sweep.spec.SweepSpec.trial_context`: the sweep's base
+context with the trial's context axes) writes it to ``<trial_dir>/context.json``, trains on it
+(``--context``) and is evaluated on it too: :func:`evaluate_agent` adds the ``*_context`` metrics
+(the agent's RMS on that task and its ratio to SOSMC gamma=100's on the same task) to the suite's.
+
 The training scripts live in the source checkout (``baselines/``, beside ``sosmc_gym/``):
 :func:`import_train` finds them there when they are not importable otherwise.
 """
@@ -35,6 +40,8 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import SosmcError
+from ...files import atomic_write
+from ...sim.context import Context
 from .spec import SweepSpec, TrialConfig
 
 #: Label of the trained agent inside its own scoring (the reference is SOSMC gamma=100).
@@ -42,6 +49,12 @@ TRIAL_LABEL = "trial"
 
 #: ``report(metrics, checkpoint_dir)``: called after each chunk.
 Report = Callable[[dict[str, Any], Path], None]
+
+#: File of a trial's context in its folder (``Context.to_json``), the ``--context`` of its training.
+CONTEXT_FILE = "context.json"
+
+#: Name of the trial's own context among the evaluated scenarios (its episodes: ``rms_context``, ...).
+CONTEXT_SCENARIO = "context"
 
 
 def import_train() -> Any:
@@ -123,13 +136,14 @@ def suite_reference(names: Sequence[str], backend: Any = None) -> SuiteReference
     )
 
 
-def evaluate_agent(model_zip: Path, reference: SuiteReference) -> dict[str, Any]:
-    """Evaluate a trained model (``model.zip`` + ``model.json``) on the reference's scenarios.
+def evaluate_agent(model_zip: Path, reference: SuiteReference, context: Context | None = None) -> dict[str, Any]:
+    """Evaluate a trained model (``model.zip`` + ``model.json``) on the reference's scenarios (and ``context``).
 
     Each fixed scenario is one deterministic episode (:func:`sosmc_gym.bench.leaderboard.run.run_episode`:
-    fresh env, the scenario's seed and base-controller ``alpha``), scored exactly as the
+    fresh env, the scenario's seed and base-controller initial estimate), scored exactly as the
     leaderboard scores it (:func:`sosmc_gym.bench.leaderboard.scoring.score_policies`, relative to
-    SOSMC gamma=100).
+    SOSMC gamma=100). With ``context`` (the trial's task) the model and the reference also run one
+    episode each on the scenario ``"context"`` of that context (seed 0); it does not enter ``score``.
 
     Returns
     -------
@@ -137,7 +151,10 @@ def evaluate_agent(model_zip: Path, reference: SuiteReference) -> dict[str, Any]
         ``score`` (leaderboard score, lower is better, 1 = the reference), ``n_diverged``,
         ``rms`` (fixed scenario -> root-sum-square RMS [m], None if diverged), ``ratio``
         (suite entry -> geometric-mean ratio to the reference) and, if ``nominal`` was
-        evaluated, ``rms_nominal``, ``rms_r_nominal``, ``rms_phi_nominal`` [m] (None if diverged).
+        evaluated, ``rms_nominal``, ``rms_r_nominal``, ``rms_phi_nominal`` [m] (None if diverged);
+        with ``context``: ``rms_context``, ``rms_r_context``, ``rms_phi_context`` [m] (None if diverged),
+        ``diverged_context``, ``rms_reference_context`` [m] (SOSMC gamma=100 there) and ``ratio_context``
+        (``rms_context / rms_reference_context``; None if either diverged).
     """
     from ..leaderboard.policies import REFERENCE_LABEL, PolicySpec
     from ..leaderboard.run import run_episode
@@ -165,13 +182,49 @@ def evaluate_agent(model_zip: Path, reference: SuiteReference) -> dict[str, Any]
         out["rms_nominal"] = nominal.rms
         out["rms_r_nominal"] = nominal.metrics.get("rms_r") if ok else None
         out["rms_phi_nominal"] = nominal.metrics.get("rms_phi") if ok else None
+    if context is not None:
+        out.update(evaluate_on_context(spec, context))
+        if out.get("error_context"):
+            errors.append(f"{CONTEXT_SCENARIO}: {out['error_context']}")
     return out
+
+
+def context_scenario(context: Context) -> Any:
+    """The trial's context as the fixed leaderboard scenario :data:`CONTEXT_SCENARIO` (seed 0)."""
+    from ..scenarios import Scenario
+
+    return Scenario(CONTEXT_SCENARIO, "the trial's training context", context=context)
+
+
+def evaluate_on_context(spec: Any, context: Context) -> dict[str, Any]:
+    """The ``*_context`` metrics of :func:`evaluate_agent`: the policy ``spec`` (a leaderboard
+    :class:`~sosmc_gym.bench.leaderboard.policies.PolicySpec`) and SOSMC gamma=100, one episode each on the
+    scenario :func:`context_scenario` of ``context``; ``error_context`` is the policy's failure ("" if none)."""
+    from ..leaderboard.policies import REFERENCE_LABEL, reference_specs
+    from ..leaderboard.run import run_episode
+
+    scenario = context_scenario(context)
+    ref_spec = next(s for s in reference_specs() if s.label == REFERENCE_LABEL)
+    ep = run_episode(spec, scenario, CONTEXT_SCENARIO)
+    ref = run_episode(ref_spec, scenario, CONTEXT_SCENARIO)
+    ok, ref_ok = not ep.diverged, not ref.diverged
+    return {
+        "rms_context": ep.rms if ok else None,
+        "rms_r_context": ep.metrics.get("rms_r") if ok else None,
+        "rms_phi_context": ep.metrics.get("rms_phi") if ok else None,
+        "diverged_context": not ok,
+        "error_context": ep.error,
+        "rms_reference_context": ref.rms if ref_ok else None,
+        "ratio_context": ep.rms / ref.rms if ok and ref_ok and ref.rms else None,
+    }
 
 
 # ---------------------------------------------------------------------------
 # training in chunks
-def train_argv(trial: TrialConfig, spec: SweepSpec, target: int, out: Path, resume: Path | None) -> list[str]:
-    """The ``sosmc_gym.baselines.train`` command line of one chunk (``target``: cumulative timesteps)."""
+def train_argv(trial: TrialConfig, spec: SweepSpec, target: int, out: Path, resume: Path | None,
+               context_file: Path | None = None) -> list[str]:  # fmt: skip
+    """The ``sosmc_gym.baselines.train`` command line of one chunk (``target``: cumulative timesteps;
+    ``context_file``: the trial's context, ``--context``)."""
     chunk = max(1, spec.chunk_targets()[0])
     argv = ["--algo", trial.algo, "--residual", trial.residual, "--seed", str(trial.seed),
             "--timesteps", str(target), "--out", str(out), "--no-progress",
@@ -184,15 +237,19 @@ def train_argv(trial: TrialConfig, spec: SweepSpec, target: int, out: Path, resu
         argv += ["--set", f"{key}={json.dumps(value)}"]
     if resume is not None:
         argv += ["--resume", str(resume)]
+    if context_file is not None:
+        argv += ["--context", str(context_file)]
     return argv
 
 
-def train_chunk(trial: TrialConfig, spec: SweepSpec, target: int, out: Path, resume: Path | None) -> dict[str, Any]:
-    """Train up to ``target`` cumulative timesteps (from ``resume`` if given); the run's ``final.json``."""
+def train_chunk(trial: TrialConfig, spec: SweepSpec, target: int, out: Path, resume: Path | None,
+                context_file: Path | None = None) -> dict[str, Any]:  # fmt: skip
+    """Train up to ``target`` cumulative timesteps (from ``resume`` if given, on the context of
+    ``context_file`` if given); the run's ``final.json``."""
     import argparse
 
     train = import_train()
-    argv = train_argv(trial, spec, target, out, resume)
+    argv = train_argv(trial, spec, target, out, resume, context_file)
     parser = argparse.ArgumentParser(prog="sosmc_gym.baselines.train")
     train.add_arguments(parser)
     code = train.run(parser.parse_args(argv), argv)
@@ -259,15 +316,19 @@ def run_trial(
         shutil.copyfile(Path(restore) / "model.json", out / "resume.json")
     state["attempts"] += 1
     _write_live(trial_dir, state)
+    context = spec.trial_context(trial)
+    context_file = None
+    if context is not None:
+        context_file = atomic_write(trial_dir / CONTEXT_FILE, context.to_json(indent=1) + "\n")
     targets = spec.chunk_targets()
     metrics: dict[str, Any] = dict(state["history"][-1]) if state["history"] else {}
     while state["chunk"] < len(targets):
         target = targets[state["chunk"]]
-        final = train_chunk(trial, spec, target, out, resume)
+        final = train_chunk(trial, spec, target, out, resume, context_file)
         state["chunk"] += 1
         state["timesteps"] = int(final.get("timesteps", target))
         state["train_wall_time_s"] += float(final.get("wall_time_s") or 0.0)
-        metrics = evaluate_agent(out / "final.zip", reference)
+        metrics = evaluate_agent(out / "final.zip", reference, context)
         metrics.update(timesteps=state["timesteps"], chunk=state["chunk"], attempts=state["attempts"],
                        train_wall_time_s=state["train_wall_time_s"], trial=trial.name, group=trial.group,
                        done=state["chunk"] == len(targets))  # fmt: skip
@@ -353,9 +414,13 @@ def tune_trainable(config: dict[str, Any], spec: dict[str, Any] | None = None,
 
 
 __all__ = [
+    "CONTEXT_FILE",
+    "CONTEXT_SCENARIO",
     "TRIAL_LABEL",
     "SuiteReference",
+    "context_scenario",
     "evaluate_agent",
+    "evaluate_on_context",
     "import_train",
     "local_trial",
     "run_trial",
