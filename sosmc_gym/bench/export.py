@@ -120,7 +120,8 @@ class Episode:
     controller : dict
         The policy's settings (``params()`` of a reference controller, else its type name).
     summary : dict
-        :meth:`TrackingResult.summary` (metric, divergence, effort).
+        :meth:`TrackingResult.summary` (metric, divergence, effort); :func:`record_episode` adds ``rigid``
+        (the simulation option: a rigid plant is not a context feature).
     provenance : dict
         :func:`provenance_record` at recording time.
     """
@@ -330,7 +331,9 @@ def record_episode(
         raise TypeError("context/env_kwargs given together with env (the env already has its task): pass one")
     ro = rollout_with_internals(policy, env=env, seed=seed)
     base = env.unwrapped
-    return episode_from_result(ro.result, base.context, controller=policy, internals=ro.internals)
+    ep = episode_from_result(ro.result, base.context, controller=policy, internals=ro.internals)
+    ep.summary["rigid"] = bool(base.rigid)  # a simulation option, not a context feature
+    return ep
 
 
 # ---------------------------------------------------------------------------

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
+from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 from rich.table import Table
 
-from ..argtypes import ALPHA, GAMMA, REVOLUTIONS, TAU_E, TAU_M, nonempty_str
+from ..argtypes import ALPHA, GAMMA, REVOLUTIONS, TAU_E, TAU_M, nonempty_path, nonempty_str
 from ..controllers import CONTROLLERS, make_controller
 from ..envs.evaluation import evaluate
 from ..errors import SosmcError
@@ -46,6 +48,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--revolutions", type=REVOLUTIONS, default=2.0,
                    help="episode length in revolutions")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--save", type=nonempty_path, default=None, metavar="FILE",
+                   help="write each episode's full time series (t, q, q_dot, q_d and derivatives, u, f, theta_hat, "
+                        "s, s_dot, the context, provenance) to FILE; the suffix picks the format: .mat, .npz, .csv "
+                        ".parquet; with several controllers FILE-<policy>.<suffix> each (default: no file)")
+    p.add_argument("--force", action="store_true", help="with --save: replace existing files (atomically)")
 
 
 def jobs_from_args(args: argparse.Namespace) -> list[tuple[str, str, dict[str, Any]]]:
@@ -79,6 +86,26 @@ def jobs_from_args(args: argparse.Namespace) -> list[tuple[str, str, dict[str, A
     return jobs
 
 
+def save_paths(save: Path, labels: list[str], force: bool = False) -> list[Path]:
+    """The export file of each job: ``save`` itself for one job, ``STEM-<label>SUFFIX`` for several.
+
+    Checked before anything runs (:func:`~sosmc_gym.bench.export.check_export_path`): a known suffix,
+    files that do not exist yet (unless ``force``), one file per job.
+    """
+    from ..bench.export import check_export_path
+
+    check_export_path(save, force=force)
+    if len(labels) == 1:
+        return [Path(save)]
+    paths = []
+    for label in labels:
+        slug = re.sub(r"[^A-Za-z0-9.=+-]+", "_", label).strip("_")
+        paths.append(check_export_path(Path(save).with_name(f"{Path(save).stem}-{slug}{Path(save).suffix}"), force))
+    if len(set(paths)) != len(paths):
+        raise SosmcError(f"--save: two policies would write the same file: {[str(p) for p in paths]}")
+    return paths
+
+
 def run(args: argparse.Namespace) -> int:
     plant = PlantParams(rigid=args.rigid)
     if args.tau_e is not None:
@@ -86,11 +113,26 @@ def run(args: argparse.Namespace) -> int:
     if args.tau_m is not None:
         plant = plant.with_tau_m(args.tau_m)
     jobs = jobs_from_args(args)
+    saves = save_paths(args.save, [label for label, _, _ in jobs], args.force) if args.save is not None else None
+    if args.force and args.save is None:
+        raise SosmcError("--force applies to --save only (nothing else is written)")
     rows = []
-    for label, name, kw in jobs:
+    for i, (label, name, kw) in enumerate(jobs):
         ctrl = make_controller(name, alpha=args.alpha, **kw)
-        res = evaluate(ctrl, plant=plant, trajectory=args.trajectory, n_revolutions=args.revolutions)
-        rows.append({"policy": label, **ctrl.params(), **res.summary()})
+        if saves is None:
+            res = evaluate(ctrl, plant=plant, trajectory=args.trajectory, n_revolutions=args.revolutions)
+            rows.append({"policy": label, **ctrl.params(), **res.summary()})
+            continue
+        from ..bench.export import record_episode, save_episode
+        from ..envs.env import RTRobotEnv
+        from ..sim.context import Context
+
+        ctx = Context.from_env_kwargs(plant=plant, trajectory=args.trajectory, n_revolutions=args.revolutions)
+        ctx = ctx.with_alpha(args.alpha)  # the task as the controller sees it (the env ignores theta_hat0)
+        ep = record_episode(ctrl, env=RTRobotEnv(context=ctx, rigid=plant.rigid))
+        save_episode(ep, saves[i], force=args.force)
+        summary = {k: v for k, v in ep.summary.items() if k != "rigid"}
+        rows.append({"policy": label, **ctrl.params(), **summary, "saved": str(saves[i])})
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
@@ -106,4 +148,7 @@ def run(args: argparse.Namespace) -> int:
         table.add_row(r["policy"], fmt(r["rms_r"]), fmt(r["rms_phi"]), div,
                       f"{r['peak_u'][0]:.1f}, {r['peak_u'][1]:.1f}")
     Console().print(table)
+    for r in rows:
+        if "saved" in r:
+            print(f"wrote {r['saved']}")
     return 0
