@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import inspect
 import json
 import math
 import subprocess
@@ -61,14 +60,13 @@ def test_defaults_equal_todays_plant_and_motors():
 
 
 def test_defaults_equal_the_envs_constructor():
-    sig = inspect.signature(RTRobotEnv.__init__).parameters
     ctx = Context()
-    assert ctx.Ts == sig["Ts"].default
-    assert ctx.u_max == tuple(sig["u_max"].default)
-    assert ctx.noise_std == tuple(sig["noise_std"].default)
-    assert ctx.quantization == tuple(sig["quantization"].default)
-    assert ctx.n_revolutions == sig["n_revolutions"].default
-    assert ctx.trajectory() == make_trajectory(sig["trajectory"].default) == Circle()
+    env = RTRobotEnv()  # no arguments: the default context
+    assert env.context == ctx
+    assert (env.Ts, env.u_max, env.noise_std, env.quantization) == (0.01, (250.0, 1000.0), (0.0,) * 4, (0.0, 0.0))
+    assert (ctx.Ts, ctx.u_max, ctx.noise_std, ctx.quantization) == (env.Ts, env.u_max, env.noise_std, env.quantization)
+    assert ctx.n_revolutions == env.n_revolutions == 2.0
+    assert ctx.trajectory() == env.trajectory == make_trajectory("circle") == Circle()
     assert ctx.n_steps == RTRobotEnv().n_steps == 400
     assert ctx.delay == 0
     assert ctx.dq0 == (0.0, 0.0)
@@ -197,8 +195,8 @@ BAD = [
     ({"path.direction": 2}, "path.direction"),
     ({"path.radius": 0.0}, "path.radius"),
     ({"path.period": 0.0}, "path.period"),
-    ({"path.radius": 0.6}, "leaves the workspace"),
-    ({"path.x_c": 0.1}, "path.x_c=0.1"),
+    ({"path.radius": 0.5}, "leaves the workspace"),  # through the axis (a circle around it is valid)
+    ({"path.x_c": 0.25}, "path.x_c=0.25"),
     ({"path.kind": "figure_eight", "path.x_c": 0.0}, "leaves the workspace"),
     ({"path.kind": "lissajous", "path.x_c": 0.25}, "leaves the workspace"),
     ({"dq0.r": -0.8}, "dq0.r"),

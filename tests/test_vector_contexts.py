@@ -234,3 +234,24 @@ def test_gym_make_takes_a_context() -> None:
         RTRobotEnv(context={"delay": 1})
     with pytest.raises(ValueError, match="sequence of num_envs=3 Contexts"):
         RTRobotVectorEnv(num_envs=3, context=[ctx, ctx])
+
+
+def test_the_task_is_invariant_under_a_rotation_about_the_axis() -> None:
+    """phi does not enter the dynamics: the nominal circle turned by pi about the rotation axis (centre (-0.5, 0),
+    start phase pi, crossing the negative x axis where atan2 jumps) gives the nominal RMS, and a circle around the
+    axis (phi_d growing by 2 pi per revolution) is tracked: the reference's phi_d is continuous."""
+    nominal = sosmc_gym.evaluate(sosmc_gym.AdaptiveSOSMC(gamma=100.0))
+    turned = Context().replace(**{"path.x_c": -0.5, "path.phase": float(np.pi)})
+    env = RTRobotEnv(context=turned)
+    assert np.all(np.abs(np.diff(env.reference_table[:, 1])) < 0.1)  # no 2 pi jump at the negative x axis
+    res = sosmc_gym.evaluate(sosmc_gym.AdaptiveSOSMC(gamma=100.0), context=turned)
+    assert res.rms_r == pytest.approx(nominal.rms_r, rel=1e-9)
+    assert res.rms_phi == pytest.approx(nominal.rms_phi, rel=1e-9)
+    around = Context().replace(**{"path.x_c": 0.1})  # |centre| < radius: the circle encloses the axis
+    table = RTRobotEnv(context=around).reference_table
+    assert table[-1, 1] - table[0, 1] == pytest.approx(2 * 2 * np.pi, rel=1e-12)  # two revolutions of phi_d
+    res = sosmc_gym.evaluate(sosmc_gym.AdaptiveSOSMC(gamma=100.0), context=around)
+    assert not res.diverged
+    assert res.rms < 1e-4
+    with pytest.raises(ValueError, match="r_d reaches 0 m"):  # through the axis: refused
+        Context().replace(**{"path.x_c": 0.25})

@@ -286,9 +286,10 @@ class CirclePath:
         return Lissajous(self.x_c, self.y_c, self.radius, self.radius, w, w, self.phase, self.phase, self.period)
 
     def r_range(self, duration: float) -> tuple[float, float]:
-        """``[min r_d, max r_d]`` over the whole circle [m] (exact: ``|c| -+ rho``); ``duration`` is unused."""
+        """``[min r_d, max r_d]`` over the whole circle [m] (exact: ``||c| - rho|``, ``|c| + rho``; a circle around
+        the rotation axis is a valid path, its ``phi_d`` grows by ``2 pi`` per revolution); ``duration`` is unused."""
         d = math.hypot(self.x_c, self.y_c)
-        return d - self.radius, d + self.radius
+        return abs(d - self.radius), d + self.radius
 
 
 @dataclass(frozen=True)

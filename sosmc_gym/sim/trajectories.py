@@ -96,7 +96,8 @@ class CartesianPath(ABC):
         Returns
         -------
         ndarray, shape (n_steps + 1, 6)
-            Columns ``r_d, phi_d, r_dot_d, phi_dot_d, r_ddot_d, phi_ddot_d``.
+            Columns ``r_d, phi_d, r_dot_d, phi_dot_d, r_ddot_d, phi_ddot_d``; ``phi_d`` is unwrapped
+            (continuous, also for a path around the rotation axis or across the negative x axis).
         """
         check_real("Ts", Ts, "s")
         check_positive("Ts", Ts, "s")
@@ -107,6 +108,10 @@ class CartesianPath(ABC):
         check_episode_steps(n_steps, f"n_steps={n_steps}")
         t = np.arange(n_steps + 1) * Ts
         q_d, q_dot_d, q_ddot_d = self.polar(t)
+        # phi_d continuous: atan2 jumps by 2 pi where the path crosses the negative x axis (a path around the
+        # rotation axis, or in the left half plane); the robot's phi does not, so the reference must not either.
+        # np.unwrap adds only multiples of 2 pi, and nothing to a path that never crosses (bit for bit as before).
+        q_d[1] = np.unwrap(q_d[1])
         table = np.ascontiguousarray(np.concatenate([q_d, q_dot_d, q_ddot_d]).T)
         r_min = float(np.min(table[:, 0]))
         if not r_min > 1e-3:
