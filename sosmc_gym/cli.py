@@ -33,6 +33,7 @@ OPTIONAL_DEPENDENCIES: dict[str, str] = {
     "torch": "rl",
     "tensorboard": "rl",
     "ray": "ray",
+    "pyarrow": "parquet",
 }
 
 #: Exit status of a missing optional dependency.
@@ -48,6 +49,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "video": ("sosmc_gym.commands.video", "watch a controller drive the robot: mp4/GIF video or a live window"),
     "sweep": ("sosmc_gym.commands.sweep", "multi-seed x algorithm x configuration RL training on Ray Tune, with CIs"),
     "train": ("sosmc_gym.commands.train", "train a PPO/SAC/TD3 agent (residual on SOSMC/Kelly/PD or direct) on SB3"),
+    "atlas": ("sosmc_gym.commands.atlas", "2-D robustness map over two context features: RMS and stability boundary"),
 }
 
 
