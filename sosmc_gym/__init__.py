@@ -39,7 +39,8 @@ _ENV = "sosmc_gym.envs.env:RTRobotEnv"
 _register("RTRobot-v0", entry_point=_ENV, vector_entry_point=_VEC)  # robot with motors
 _register("RTRobotRigid-v0", entry_point=_ENV, vector_entry_point=_VEC, kwargs={"rigid": True})
 # SOSMC gamma=100 in the loop, the agent adds a bounded residual
-_register("RTRobotResidual-v0", entry_point="sosmc_gym.envs.wrappers:make_residual_env")
+_register("RTRobotResidual-v0", entry_point="sosmc_gym.envs.wrappers:make_residual_env",
+          vector_entry_point="sosmc_gym.envs.residual_vec:make_residual_vector_env")  # batched residual env
 
 __all__ = [
     "AdaptiveSOSMC",

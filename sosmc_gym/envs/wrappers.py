@@ -50,6 +50,8 @@ _S_DOT_SCALE = np.array([1.5e-3, 7e-3])  # s_dot (SOSMC) or v (Kelly) [m/s, rad/
 _THETA_SCALE = 0.2  # relative deviation of theta_hat from the nominal model [1]
 #: Every feature of the extended observation is clipped to [-OBS_CLIP, OBS_CLIP].
 OBS_CLIP = 10.0
+#: The feature divisors above, public for the batched tasks (:mod:`sosmc_gym.envs.residual_vec`).
+OBS_SCALE, U_SCALE, S_SCALE, S_DOT_SCALE, THETA_SCALE = _OBS_SCALE, _U_SCALE, _S_SCALE, _S_DOT_SCALE, _THETA_SCALE
 
 #: Names of the residual observation's features, in order (26 entries).
 RESIDUAL_OBS_NAMES = (
@@ -208,6 +210,10 @@ class ResidualAction(gym.Wrapper):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         obs, info = self.env.reset(seed=seed, options=options)
+        # the episode's context (options["context"] may have changed it): its Ts, u_max and path period
+        self.base_controller.bind_env(self._rt)
+        self._u_max = np.asarray(self._rt.u_max)
+        self._omega = 2.0 * np.pi / self._rt.trajectory.period
         self.base_controller.reset()
         return self._features(obs), {**info, "u_base": self._u_base.copy()}
 
@@ -290,25 +296,7 @@ class DomainRandomization(gym.Wrapper):
 
     def sample(self) -> tuple[PlantParams, float | None]:
         """Draw one plant (and alpha) from the ranges."""
-        rng = self._rng
-        p = self.plant
-        draw: dict[str, Any] = {}
-        if "theta_scale" in self.ranges:
-            f = rng.uniform(*self.ranges["theta_scale"], size=3)
-            p = dataclasses.replace(p, theta1=p.theta1 * f[0], theta2=p.theta2 * f[1], theta3=p.theta3 * f[2])
-            draw["theta_scale"] = [float(v) for v in f]
-        for key, method in (("tau_e_scale", "with_tau_e"), ("tau_m_scale", "with_tau_m")):
-            if key in self.ranges:
-                lo, hi = self.ranges[key]
-                f = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
-                tau = (p.tau_e if key == "tau_e_scale" else p.tau_m) * f
-                p = getattr(p, method)(tau)
-                draw[key] = f
-        alpha = None
-        if "alpha" in self.ranges:
-            alpha = float(rng.uniform(*self.ranges["alpha"]))
-            draw["alpha"] = alpha
-        self.last_sample = draw
+        p, alpha, self.last_sample = sample_randomization(self._rng, self.ranges, self.plant)
         return p, alpha
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
@@ -320,6 +308,41 @@ class DomainRandomization(gym.Wrapper):
         options = {"plant": plant, **(options or {})}
         obs, info = self.env.reset(seed=seed, options=options)
         return obs, {**info, "randomization": dict(self.last_sample)}
+
+
+def sample_randomization(
+    rng: np.random.Generator, ranges: dict[str, tuple[float, float]], plant: PlantParams
+) -> tuple[PlantParams, float | None, dict[str, Any]]:
+    """One draw of :class:`DomainRandomization`: the plant, ``alpha`` (None without its range) and the draw.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The generator; the draws are, in order, 3 theta factors, the tau_e factor, the tau_m factor, alpha
+        (each only if its range is in ``ranges``).
+    ranges : dict
+        ``theta_scale``, ``tau_e_scale``, ``tau_m_scale``, ``alpha`` -> ``(low, high)`` (checked by the wrapper).
+    plant : PlantParams
+        The plant the factors apply to.
+    """
+    p = plant
+    draw: dict[str, Any] = {}
+    if "theta_scale" in ranges:
+        f = rng.uniform(*ranges["theta_scale"], size=3)
+        p = dataclasses.replace(p, theta1=p.theta1 * f[0], theta2=p.theta2 * f[1], theta3=p.theta3 * f[2])
+        draw["theta_scale"] = [float(v) for v in f]
+    for key, method in (("tau_e_scale", "with_tau_e"), ("tau_m_scale", "with_tau_m")):
+        if key in ranges:
+            lo, hi = ranges[key]
+            f = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+            tau = (p.tau_e if key == "tau_e_scale" else p.tau_m) * f
+            p = getattr(p, method)(tau)
+            draw[key] = f
+    alpha = None
+    if "alpha" in ranges:
+        alpha = float(rng.uniform(*ranges["alpha"]))
+        draw["alpha"] = alpha
+    return p, alpha, draw
 
 
 def _find_residual(env: gym.Env) -> ResidualAction | None:
