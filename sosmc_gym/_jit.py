@@ -28,6 +28,61 @@ except ImportError:  # pragma: no cover - the fallback is tested via py_func
     HAVE_NUMBA = False
 
 
+def _lock_cache_index(cls: Any) -> bool:
+    """Make numba's on-disk cache safe for processes that compile at the same time (``cls.save``/``cls.load``).
+
+    numba's ``IndexDataCacheFile.save`` reads the index, picks the first free data-file name, writes the
+    index, then the data, with nothing held across the steps. Two processes compiling *different*
+    signatures of one kernel at once (a pool's workers, one running an agent with float32 actions and one
+    a controller with float64 ones) can both pick ``<kernel>.1.nbc``: the index then maps one signature to
+    the other's machine code, and the next process that loads it crashes (a segmentation fault inside the
+    kernel, seen in this project's concurrent test runs). Here every save and load holds an ``fcntl.flock``
+    on ``<index>.lock`` (exclusive to save, shared to load), so the read-modify-write is atomic across
+    processes. Written here because numba offers no hook; a numba without that class or a platform
+    without ``fcntl`` keeps numba's own behaviour. Returns whether the lock was installed.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return False
+    save, load = getattr(cls, "save", None), getattr(cls, "load", None)
+    if save is None or load is None or getattr(save, "_sosmc_locked", False):
+        return bool(getattr(save, "_sosmc_locked", False))
+
+    def _locked(method: Callable[..., Any], mode: int) -> Callable[..., Any]:
+        def wrapper(self: Any, *args: Any) -> Any:
+            path = getattr(self, "_index_path", None)
+            if path is None:  # pragma: no cover - another numba layout
+                return method(self, *args)
+            try:
+                fd = os.open(path + ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError:  # a read-only cache directory: numba handles it as before
+                return method(self, *args)
+            try:
+                fcntl.flock(fd, mode)
+                return method(self, *args)
+            finally:
+                os.close(fd)  # releases the lock
+
+        wrapper._sosmc_locked = True  # type: ignore[attr-defined]
+        wrapper.__wrapped__ = method  # type: ignore[attr-defined]
+        return wrapper
+
+    cls.save = _locked(save, fcntl.LOCK_EX)
+    cls.load = _locked(load, fcntl.LOCK_SH)
+    return True
+
+
+if HAVE_NUMBA:  # pragma: no branch
+    try:
+        from numba.core.caching import IndexDataCacheFile as _IndexDataCacheFile
+    except ImportError:  # pragma: no cover - another numba layout
+        _IndexDataCacheFile = None
+    CACHE_INDEX_LOCKED = _IndexDataCacheFile is not None and _lock_cache_index(_IndexDataCacheFile)
+else:  # pragma: no cover
+    CACHE_INDEX_LOCKED = False
+
+
 def njit(
     func: F | None = None, *, error_model: str = "python", inline: str = "never", parallel: bool = False
 ) -> Any:

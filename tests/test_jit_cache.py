@@ -1,0 +1,64 @@
+"""numba's on-disk cache under concurrent compilation (sosmc_gym._jit._lock_cache_index).
+
+Two savers of different signatures of one kernel at the same time: without the lock the second one takes
+the same data file and an entry is lost or, in the other interleaving, mapped to the other's code (the
+segmentation faults of concurrent runs); with it both entries are intact.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+pytest.importorskip("numba")
+
+from numba.core.caching import IndexDataCacheFile
+
+from sosmc_gym import _jit
+
+
+def _race(tmp_path, monkeypatch, save) -> dict[str, object]:
+    """Saver A pauses between reading and writing the index while saver B saves another key."""
+    files = [IndexDataCacheFile(str(tmp_path), "kernel", ("stamp", 1)) for _ in range(2)]
+    entered, gate = threading.Event(), threading.Event()
+    original = IndexDataCacheFile._save_index
+
+    def slow_save_index(self, overloads):
+        if threading.current_thread().name == "A":
+            entered.set()
+            gate.wait(10)
+        original(self, overloads)
+
+    monkeypatch.setattr(IndexDataCacheFile, "_save_index", slow_save_index)
+    a = threading.Thread(name="A", target=save, args=(files[0], "sig_float32", "code for float32"))
+    b = threading.Thread(name="B", target=save, args=(files[1], "sig_float64", "code for float64"))
+    a.start()
+    assert entered.wait(10)
+    b.start()
+    time.sleep(0.3)  # B runs as far as it can while A holds its half-written entry
+    gate.set()
+    a.join(10)
+    b.join(10)
+    reader = IndexDataCacheFile(str(tmp_path), "kernel", ("stamp", 1))
+    return {key: reader.load(key) for key in ("sig_float32", "sig_float64")}
+
+
+def test_the_lock_is_installed():
+    assert _jit.CACHE_INDEX_LOCKED
+    assert getattr(IndexDataCacheFile.save, "_sosmc_locked", False)
+    assert getattr(IndexDataCacheFile.load, "_sosmc_locked", False)
+    assert _jit._lock_cache_index(IndexDataCacheFile)  # idempotent: not wrapped twice
+    assert not getattr(IndexDataCacheFile.save.__wrapped__, "_sosmc_locked", False)
+
+
+def test_concurrent_saves_keep_both_entries_with_the_lock(tmp_path, monkeypatch):
+    got = _race(tmp_path, monkeypatch, IndexDataCacheFile.save)
+    assert got == {"sig_float32": "code for float32", "sig_float64": "code for float64"}
+
+
+def test_without_the_lock_the_race_loses_an_entry(tmp_path, monkeypatch):
+    """The control: numba's own save in the same interleaving (so the test above can fail)."""
+    got = _race(tmp_path, monkeypatch, IndexDataCacheFile.save.__wrapped__)
+    assert got != {"sig_float32": "code for float32", "sig_float64": "code for float64"}
