@@ -72,8 +72,7 @@ def atlas_png(atlas: Atlas, dpi: int = 100) -> bytes:
     norm = Normalize(vmin=lo, vmax=hi)
     import matplotlib
 
-    cmap = matplotlib.colormaps["viridis"].copy()
-    cmap.set_bad("0.55")
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="0.55")
     xe, ye = _cell_edges(atlas.xs, atlas.x.scale), _cell_edges(atlas.ys, atlas.y.scale)
     bx, by = _base_value(atlas, atlas.x), _base_value(atlas, atlas.y)
     mesh = None
