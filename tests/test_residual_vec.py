@@ -192,3 +192,54 @@ def test_alpha_fixes_every_rows_initial_estimate():
     np.testing.assert_array_equal(env.theta_hat0, 0.5 * np.array([[15.0, 5.0, 25 / 3]] * 2))
     env = RTRobotResidualVectorEnv(2, context=[Context(), Context().with_alpha(2.0)])
     np.testing.assert_array_equal(env.theta_hat0[1], Context().with_alpha(2.0).theta_hat0)
+
+
+def test_sb3_residual_adapter_equals_dummy_vec_env_with_vec_monitor():
+    """The native SB3 path steps like DummyVecEnv + VecMonitor over scalar residual envs, episodes included."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    from sosmc_gym.envs.sb3_vec import make_sb3_residual_vec_env
+
+    ctxs = MIXED[:4]
+    ours = make_sb3_residual_vec_env(4, seed=3, context=ctxs)
+    ref = VecMonitor(DummyVecEnv([lambda c=c: _scalar(c) for c in ctxs]))
+    ref.seed(3)
+    np.testing.assert_array_equal(ours.reset(), ref.reset())
+    rng = np.random.default_rng(0)
+    n_done = 0
+    for _ in range(100):
+        a = rng.uniform(-1.0, 1.0, (4, 2)).astype(np.float32)
+        o1, r1, d1, i1 = ours.step(a)
+        o2, r2, d2, i2 = ref.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for i in np.flatnonzero(d1):
+            n_done += 1
+            np.testing.assert_array_equal(i1[i]["terminal_observation"], i2[i]["terminal_observation"])
+            assert i1[i]["TimeLimit.truncated"] == i2[i]["TimeLimit.truncated"]
+            assert i1[i]["episode"]["l"] == i2[i]["episode"]["l"]
+            # VecMonitor sums float32 rewards, the adapter float64 ones
+            assert i1[i]["episode"]["r"] == pytest.approx(float(i2[i]["episode"]["r"]), rel=1e-5)
+    assert n_done >= 4
+
+
+def test_sb3_adapter_logs_episodes_without_vec_monitor_and_takes_a_training_reward():
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    from sosmc_gym.envs.sb3_vec import make_sb3_residual_vec_env, sb3_vec_env
+
+    venv = make_sb3_residual_vec_env(8, seed=0, context=Context(n_revolutions=0.25), reward_clip=20.0)
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=128, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=512)
+    assert len(model.ep_info_buffer) >= 8  # rollout/ep_rew_mean is logged
+    assert all(ep["l"] == 50 for ep in model.ep_info_buffer)
+    plain = sb3_vec_env(RTRobotResidualVectorEnv(2, autoreset_mode="SameStep"), seed=0, monitor=False,
+                        reward_fn=lambda v, r, te, tr, info: np.full(v.num_envs, -1.0))  # fmt: skip
+    plain.reset()
+    _, r, _, _ = plain.step(np.zeros((2, 2), dtype=np.float32))
+    np.testing.assert_array_equal(r, [-1.0, -1.0])
+    with pytest.raises(ValueError, match="SameStep"):
+        sb3_vec_env(RTRobotResidualVectorEnv(2))

@@ -5,12 +5,18 @@ SB3 does not accept Gymnasium's ``VectorEnv``: it wants its own
 step that ended an episode, ``dones = terminated | truncated``, and per-env info dicts
 holding ``"terminal_observation"`` and ``"TimeLimit.truncated"``. :func:`make_sb3_vec_env`
 builds that on :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv` in ``SameStep`` mode, so
-``N`` training environments are one compiled kernel call per step:
+``N`` training environments are one compiled kernel call per step; :func:`make_sb3_residual_vec_env`
+does the same for the residual task (:class:`~sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv`) and
+:func:`sb3_vec_env` for any of the batched envs:
 
 >>> from stable_baselines3 import PPO                    # doctest: +SKIP
->>> from sosmc_gym.envs.sb3_vec import make_sb3_vec_env
->>> venv = make_sb3_vec_env(64, seed=0)                  # doctest: +SKIP
+>>> from sosmc_gym.envs.sb3_vec import make_sb3_residual_vec_env
+>>> venv = make_sb3_residual_vec_env(64, seed=0)         # doctest: +SKIP
 >>> PPO("MlpPolicy", venv).learn(10_000)                 # doctest: +SKIP
+
+The adapter reports finished episodes as :class:`~stable_baselines3.common.vec_env.VecMonitor` does
+(``infos[i]["episode"] = {"r": return, "l": length, "t": seconds since the start}``), so SB3 logs
+``rollout/ep_rew_mean`` without a ``VecMonitor`` (``monitor=False`` turns it off, e.g. to wrap one yourself).
 
 Install SB3 with ``pip install torch==2.13.0 && pip install stable-baselines3`` (the ``rl``
 extra). Importing this module does not import SB3; building an adapter does.
@@ -18,7 +24,8 @@ extra). Importing this module does not import SB3; building an adapter does.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from functools import cache
 from typing import Any
 
@@ -41,29 +48,47 @@ def _adapter_class() -> type:
 
         Parameters
         ----------
-        venv : RTRobotVectorEnv
+        venv : RTRobotVectorEnv, RTRobotResidualVectorEnv or RTRobotScaledVectorEnv
             The batched env; must use ``autoreset_mode="SameStep"``.
+        monitor : bool
+            Report finished episodes in ``infos[i]["episode"]`` as ``VecMonitor`` does.
+        reward_fn : callable, optional
+            ``reward_fn(venv, reward, terminated, truncated, info) -> reward``: a training reward computed
+            from the batched env's step (``info`` is its vector info, ``final_info`` on ended rows); the
+            episode returns are sums of these rewards.
 
         Notes
         -----
         ``infos[i]`` is empty except on the step that ends row ``i``'s episode, where it
-        holds ``terminal_observation`` (float32 (14,)), ``TimeLimit.truncated``, ``diverged``,
-        and the scalar env's end-of-episode keys (``rms_r``, ``rms_phi`` [m], None if
-        diverged; ``divergence_time`` [s]; ``reason``; ``episode_n_rhs_evals``).
+        holds ``terminal_observation`` (the row's last observation), ``TimeLimit.truncated``,
+        ``diverged``, the scalar env's end-of-episode keys (``rms_r``, ``rms_phi`` [m], None if
+        diverged; ``divergence_time`` [s]; ``reason``; ``episode_n_rhs_evals``) and, with
+        ``monitor``, ``episode``: ``r`` (return), ``l`` (length [steps]), ``t`` (wall time since the
+        adapter was built [s], rounded to 1e-6).
         """
 
-        def __init__(self, venv: RTRobotVectorEnv) -> None:
-            if venv.autoreset_mode.value != "SameStep":
-                raise ValueError(f"the SB3 adapter needs autoreset_mode='SameStep', got {venv.autoreset_mode.value!r}")
+        def __init__(self, venv: Any, monitor: bool = True, reward_fn: Callable[..., np.ndarray] | None = None) -> None:
+            mode = getattr(getattr(venv, "autoreset_mode", None), "value", None)
+            if mode != "SameStep":
+                raise ValueError(f"the SB3 adapter needs autoreset_mode='SameStep', got {mode!r}")
+            if reward_fn is not None and not callable(reward_fn):
+                raise TypeError(f"reward_fn must be callable, got {type(reward_fn).__name__}")
             self.venv = venv
             super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
             self._actions: np.ndarray | None = None
+            self.monitor = bool(monitor)
+            self.reward_fn = reward_fn
+            self._t_start = time.time()
+            self._returns = np.zeros(venv.num_envs)
+            self._lengths = np.zeros(venv.num_envs, dtype=np.int64)
 
         # -- the SB3 protocol ------------------------------------------------
         def reset(self) -> np.ndarray:
             seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
             options = self._options[0] if self._options and self._options[0] else None
             obs, _ = self.venv.reset(seed=seeds, options=options)
+            self._returns[:] = 0.0
+            self._lengths[:] = 0
             self.reset_infos = [{} for _ in range(self.num_envs)]
             self._reset_seeds()
             self._reset_options()
@@ -77,8 +102,13 @@ def _adapter_class() -> type:
                 raise ValueError("step_async() must be called before step_wait()")
             obs, reward, terminated, truncated, info = self.venv.step(self._actions)
             self._actions = None
+            if self.reward_fn is not None:
+                reward = np.asarray(self.reward_fn(self.venv, reward, terminated, truncated, info), dtype=np.float64)
             dones = terminated | truncated
             infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+            if self.monitor:
+                self._returns += reward
+                self._lengths += 1
             if dones.any():
                 final = info["final_info"]
                 for i in np.flatnonzero(dones):
@@ -94,6 +124,11 @@ def _adapter_class() -> type:
                         elif isinstance(v, np.integer):
                             v = int(v)
                         d[key] = v
+                    if self.monitor:
+                        d["episode"] = {"r": float(self._returns[i]), "l": int(self._lengths[i]),
+                                        "t": round(time.time() - self._t_start, 6)}  # fmt: skip
+                        self._returns[i] = 0.0
+                        self._lengths[i] = 0
                     infos[i] = d
             return obs, reward.astype(np.float32), dones, infos
 
@@ -130,7 +165,33 @@ def _adapter_class() -> type:
     return SB3VecEnvAdapter
 
 
-def make_sb3_vec_env(num_envs: int, seed: int | None = None, **env_kwargs: Any) -> Any:
+def sb3_vec_env(
+    venv: Any, seed: int | None = None, monitor: bool = True, reward_fn: Callable[..., np.ndarray] | None = None
+) -> Any:
+    """An SB3 ``VecEnv`` view of a batched env built in ``autoreset_mode="SameStep"``.
+
+    Parameters
+    ----------
+    venv : RTRobotVectorEnv, RTRobotResidualVectorEnv or RTRobotScaledVectorEnv
+        The batched env.
+    seed : int, optional
+        Row ``i`` is seeded with ``seed + i`` at the first reset (SB3's ``VecEnv.seed``).
+    monitor : bool
+        Report finished episodes in ``infos[i]["episode"]`` (as ``VecMonitor``).
+    reward_fn : callable, optional
+        A training reward, see :class:`SB3VecEnvAdapter`.
+
+    Returns
+    -------
+    stable_baselines3.common.vec_env.VecEnv
+    """
+    adapter = _adapter_class()(venv, monitor=monitor, reward_fn=reward_fn)
+    if seed is not None:
+        adapter.seed(seed)
+    return adapter
+
+
+def make_sb3_vec_env(num_envs: int, seed: int | None = None, monitor: bool = True, **env_kwargs: Any) -> Any:
     """An SB3 ``VecEnv`` of ``num_envs`` RT-robot benchmarks on the native batched kernel.
 
     Parameters
@@ -139,9 +200,11 @@ def make_sb3_vec_env(num_envs: int, seed: int | None = None, **env_kwargs: Any) 
         Number of parallel environments.
     seed : int, optional
         Row ``i`` is seeded with ``seed + i`` at the first reset (SB3's ``VecEnv.seed``).
+    monitor : bool
+        Report finished episodes in ``infos[i]["episode"]`` (as ``VecMonitor``).
     **env_kwargs
-        Keywords of :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv` (``plant``, ``rigid``,
-        ``noise_std``, ``reward_clip``, ...); ``autoreset_mode`` is fixed to ``"SameStep"``.
+        Keywords of :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv` (``context``, ``plant``, ``rigid``,
+        ``reward_clip``, ...); ``autoreset_mode`` is fixed to ``"SameStep"``.
 
     Returns
     -------
@@ -150,10 +213,30 @@ def make_sb3_vec_env(num_envs: int, seed: int | None = None, **env_kwargs: Any) 
     if "autoreset_mode" in env_kwargs:
         raise TypeError("make_sb3_vec_env fixes autoreset_mode='SameStep' (what SB3 expects)")
     venv = RTRobotVectorEnv(num_envs=num_envs, autoreset_mode="SameStep", **env_kwargs)
-    adapter = _adapter_class()(venv)
-    if seed is not None:
-        adapter.seed(seed)
-    return adapter
+    return sb3_vec_env(venv, seed=seed, monitor=monitor)
+
+
+def make_sb3_residual_vec_env(num_envs: int, seed: int | None = None, monitor: bool = True, **kwargs: Any) -> Any:
+    """An SB3 ``VecEnv`` of ``num_envs`` residual tasks (``RTRobotResidual-v0``) on the native batched kernel.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of parallel environments.
+    seed : int, optional
+        Row ``i`` is seeded with ``seed + i`` at the first reset.
+    monitor : bool
+        Report finished episodes in ``infos[i]["episode"]`` (as ``VecMonitor``).
+    **kwargs
+        Keywords of :class:`~sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv` (``base``, ``scale``,
+        ``context``, ``context_space``, ``reward_clip``, ...); ``autoreset_mode`` is fixed to ``"SameStep"``.
+    """
+    from .residual_vec import RTRobotResidualVectorEnv
+
+    if "autoreset_mode" in kwargs:
+        raise TypeError("make_sb3_residual_vec_env fixes autoreset_mode='SameStep' (what SB3 expects)")
+    venv = RTRobotResidualVectorEnv(num_envs=num_envs, autoreset_mode="SameStep", **kwargs)
+    return sb3_vec_env(venv, seed=seed, monitor=monitor)
 
 
 def __getattr__(name: str) -> Any:
@@ -162,4 +245,4 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["SB3VecEnvAdapter", "make_sb3_vec_env"]  # noqa: F822  (SB3VecEnvAdapter: lazy)
+__all__ = ["SB3VecEnvAdapter", "make_sb3_residual_vec_env", "make_sb3_vec_env", "sb3_vec_env"]  # noqa: F822  (SB3VecEnvAdapter: lazy)
