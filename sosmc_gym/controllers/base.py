@@ -110,14 +110,18 @@ class ReferenceController:
         """The controller's settings, for result provenance."""
         return {"controller": self.name, "gamma": self.gamma, "alpha": self.alpha, "Ts": self.Ts}
 
-    def set_row_params(self, gamma: Any = None, alpha: Any = None) -> ReferenceController:
-        """Give each row of a batch its own ``gamma`` and/or ``alpha`` (one batch runs a whole sweep).
+    def set_row_params(self, gamma: Any = None, alpha: Any = None, theta_hat0: Any = None) -> ReferenceController:
+        """Give each row of a batch its own ``gamma``, ``alpha`` and/or ``theta_hat0`` (one batch runs a whole sweep).
 
         Parameters
         ----------
         gamma, alpha : float or array_like, shape (N,), optional
             Per-row adaptation gain scale [SI] and initial-estimate scale [1]; a scalar (or
             None: the controller's own value) is broadcast. The batch size is then fixed to N.
+        theta_hat0 : array_like, shape (N, 3) or (3,), optional
+            Per-row explicit initial estimate [kg, kg m, kg m^2], overriding ``alpha * nominal`` row
+            by row (a row equals a controller built with that ``theta_hat0``); None: the
+            controller's own ``theta_hat0`` (if any) for every row.
 
         Returns
         -------
@@ -129,8 +133,18 @@ class ReferenceController:
         if g.ndim != 1 or a.ndim != 1 or (g.size != a.size and 1 not in (g.size, a.size)):
             raise SosmcError(f"gamma and alpha must be scalars or 1-D arrays of one length, got {g.shape}, {a.shape}")
         g, a = np.broadcast_arrays(g, a)
-        pairs = zip(g.tolist(), a.tolist(), strict=True)
-        rows = [self.gains.as_array(gi, ai, self._modified, self.theta_hat0) for gi, ai in pairs]
+        if theta_hat0 is None:
+            th: list[Any] = [self.theta_hat0] * g.size
+        else:
+            t = np.asarray(theta_hat0, dtype=np.float64)
+            t = t[None, :] if t.ndim == 1 else t
+            if t.ndim != 2 or t.shape[1] != 3 or (t.shape[0] not in (1, g.size) and g.size != 1):
+                raise SosmcError(f"theta_hat0 must have shape (3,) or (N, 3) [kg, kg m, kg m^2], got {t.shape}")
+            if g.size == 1 and t.shape[0] > 1:
+                g, a = np.repeat(g, t.shape[0]), np.repeat(a, t.shape[0])
+            th = [tuple(row) for row in np.broadcast_to(t, (g.size, 3)).tolist()]
+        rows = [self.gains.as_array(gi, ai, self._modified, ti)
+                for gi, ai, ti in zip(g.tolist(), a.tolist(), th, strict=True)]  # fmt: skip
         self._gain_rows = np.stack(rows)
         self._n = None
         return self
