@@ -212,3 +212,33 @@ def test_parquet_without_pyarrow_names_the_extra(tmp_path, capsys, monkeypatch):
     assert main(["evaluate", "-c", "sosmc", "--save", str(tmp_path / "run.parquet")]) == 3
     assert "sosmc-gym[parquet]" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_reproduction_exports_its_runs(tmp_path):
+    from sosmc_gym.bench.reproduce.experiments import RunSpec, export_run, simulate
+
+    spec = RunSpec(gamma=100.0, alpha=0.7, tau_e=5e-3)
+    row = simulate(spec)
+    ep = load_episode(export_run(spec, tmp_path / "run.npz"))
+    assert ep.summary["rms_r"] == row["rms_r"]
+    assert Context.from_dict(ep.context) == spec.context()
+    np.testing.assert_array_equal(ep.series["theta_hat"][0], spec.context().theta_hat0)
+    from_row = load_episode(export_run(row, tmp_path / "row.csv"))  # a CSV row of the reproduction
+    np.testing.assert_array_equal(from_row.series["q"], ep.series["q"])
+    with pytest.raises(SosmcError, match="exists"):
+        export_run(spec, tmp_path / "run.npz")
+
+
+@pytest.mark.slow
+def test_sweep_exports_a_trial_model(tmp_path):
+    from sosmc_gym.bench.leaderboard.policies import PolicySpec
+    from sosmc_gym.bench.sweep.trial import TRIAL_LABEL, evaluate_on_context, export_trial_episode
+    from sosmc_gym.policies.agents import PRETRAINED_DIR
+
+    model = PRETRAINED_DIR / "ppo_residual_sosmc.zip"
+    ctx = Context(n_revolutions=1.0)
+    ep = load_episode(export_trial_episode(model, tmp_path / "trial.mat", ctx))
+    scored = evaluate_on_context(PolicySpec(TRIAL_LABEL, "agent", str(model)), ctx)
+    assert ep.summary["rms_r"] == scored["rms_r_context"]
+    assert ep.controller["agent"] == "ppo_residual_sosmc"
+    assert Context.from_dict(ep.context) == ctx

@@ -773,3 +773,44 @@ def spec_dict(spec: RunSpec) -> dict[str, Any]:
     d = {f.name: getattr(spec, f.name) for f in fields(spec) if f.name != "base"}
     d["base"] = spec.base.to_dict()
     return d
+
+
+def export_run(spec: RunSpec | dict[str, Any], path: Any, *, base: Context | None = None, force: bool = False) -> Any:
+    """Run one reproduction run again with every time series recorded and write it (:mod:`sosmc_gym.bench.export`).
+
+    The run is :func:`simulate`'s (same context, same controller, seed 0), so its metric is the row's.
+
+    Parameters
+    ----------
+    spec : RunSpec or dict
+        The run, or a result row of a reproduction CSV (its ``controller``, ``gamma``, ``alpha``, ``tau_e``,
+        ``tau_m``, ``n_revolutions`` columns; ``base`` is then the reproduction's base context).
+    path : str or path-like
+        ``.mat``, ``.npz``, ``.csv`` or ``.parquet`` (:data:`~sosmc_gym.bench.export.EXPORT_FORMATS`).
+    base : Context, optional
+        With a row: the base context (default :data:`PAPER_CONTEXT`; :func:`~sosmc_gym.bench.reproduce.load_context`
+        reads a reproduction's). Not with a RunSpec (it has its base).
+    force : bool
+        Replace an existing file (atomically); otherwise an existing file is refused.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    from ..export import check_export_path, record_episode, save_episode
+
+    check_export_path(path, force=force)  # before the run
+    if isinstance(spec, RunSpec):
+        if base is not None:
+            raise TypeError("base= is for a result row; a RunSpec has its base")
+    elif isinstance(spec, dict):
+        kw = {k: spec[k] for k in ("controller", "gamma", "alpha", "tau_e", "tau_m", "n_revolutions") if k in spec}
+        if "n_revolutions" in kw:
+            kw["n_revolutions"] = int(kw["n_revolutions"])
+        spec = RunSpec(**kw, base=PAPER_CONTEXT if base is None else base)
+    else:
+        raise TypeError(f"spec must be a RunSpec or a result row (dict), got {type(spec).__name__}")
+    ctx = spec.context()
+    episode = record_episode(make_reference_controller(spec, ctx), env=RTRobotEnv(context=ctx))
+    return save_episode(episode, path, force=force)

@@ -413,6 +413,27 @@ def tune_trainable(config: dict[str, Any], spec: dict[str, Any] | None = None,
               restore=local, report=report)
 
 
+def export_trial_episode(
+    model_zip: str | os.PathLike[str], path: str | os.PathLike[str], context: Context | None = None,
+    *, force: bool = False,
+) -> Path:
+    """One episode of a trained trial model on ``context``, every time series written by :mod:`sosmc_gym.bench.export`.
+
+    The episode is the one :func:`evaluate_on_context` scores (the scenario :func:`context_scenario`,
+    seed 0, the policy built as the leaderboard builds it); ``context`` defaults to ``Context()`` (the
+    nominal task). The format is the suffix of ``path`` (``.mat``, ``.npz``, ``.csv``, ``.parquet``);
+    an existing file is refused unless ``force``.
+    """
+    from ..export import check_export_path, record_episode, save_episode
+    from ..leaderboard.policies import PolicySpec
+
+    check_export_path(path, force=force)  # before loading the model
+    scenario = context_scenario(Context() if context is None else context)
+    policy = PolicySpec(TRIAL_LABEL, "agent", str(model_zip)).build(scenario)
+    episode = record_episode(policy, env=scenario.make_env(), seed=scenario.seed)
+    return save_episode(episode, path, force=force)
+
+
 __all__ = [
     "CONTEXT_FILE",
     "CONTEXT_SCENARIO",
@@ -421,6 +442,7 @@ __all__ = [
     "context_scenario",
     "evaluate_agent",
     "evaluate_on_context",
+    "export_trial_episode",
     "import_train",
     "local_trial",
     "run_trial",
