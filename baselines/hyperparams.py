@@ -141,6 +141,23 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     },
 }
 
+#: The native batched path of ``sosmc-gym train`` (``--vec native``, the default): per (algorithm, task) the
+#: ``n_envs`` and model overrides that replace the table's there. PPO runs 64 rows (the batched env's step costs
+#: about as much for 64 rows as the scalar path's for 8, benchmarks/train_speed.py) with ``n_steps`` 50, so a
+#: rollout holds the same 3200 samples and the update schedule per sample is the table's; SAC and TD3 keep one
+#: env (one gradient step per env step: more rows would change the algorithm, not only its speed).
+NATIVE: dict[tuple[str, str], dict[str, Any]] = {
+    ("ppo", "residual"): {"n_envs": 64, "model": {"n_steps": 50}},
+    ("ppo", "direct"): {"n_envs": 64, "model": {"n_steps": 50}},
+    ("sac", "residual"): {"n_envs": 1, "model": {}},
+    ("sac", "direct"): {"n_envs": 1, "model": {}},
+    ("td3", "residual"): {"n_envs": 1, "model": {}},
+    ("td3", "direct"): {"n_envs": 1, "model": {}},
+}
+
+#: ``--vec``: how the training envs are stepped (``native``: one batched env; ``dummy``/``subproc``: SB3's).
+VEC_MODES = ("native", "dummy", "subproc")
+
 #: Domain-randomization ranges of ``--randomize`` (sosmc_gym.envs.wrappers.DomainRandomization arguments):
 #: each theta x U(0.8, 1.25), tau_e x log-U(0.5, 4.5), tau_m x log-U(0.45, 2), alpha ~ U(0.4, 2.2).
 #: They cover the leaderboard's off-nominal plants (sosmc_gym.bench.scenarios) with some margin.
@@ -168,15 +185,25 @@ ALGOS = ("ppo", "sac", "td3")
 TASKS = ("residual", "direct")
 
 
-def get_hyperparams(algo: str, task: str) -> dict[str, Any]:
-    """A deep copy of the table entry for ``(algo, task)``; unknown names raise ValueError."""
+def get_hyperparams(algo: str, task: str, vec: str = "dummy") -> dict[str, Any]:
+    """A deep copy of the table entry for ``(algo, task)``; unknown names raise ValueError.
+
+    With ``vec="native"`` the :data:`NATIVE` overrides (``n_envs``, model keys) are applied.
+    """
     import copy
 
     if algo not in ALGOS:
         raise ValueError(f"Unknown algorithm {algo!r}. Available: {list(ALGOS)}")
     if task not in TASKS:
         raise ValueError(f"Unknown task {task!r}. Available: {list(TASKS)}")
-    return copy.deepcopy(HYPERPARAMS[(algo, task)])
+    if vec not in VEC_MODES:
+        raise ValueError(f"Unknown vec {vec!r}. Available: {list(VEC_MODES)}")
+    hp = copy.deepcopy(HYPERPARAMS[(algo, task)])
+    if vec == "native":
+        over = NATIVE[(algo, task)]
+        hp["n_envs"] = over["n_envs"]
+        hp["model"].update(copy.deepcopy(over["model"]))
+    return hp
 
 
 # ---------------------------------------------------------------------------

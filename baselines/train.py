@@ -12,6 +12,10 @@ What a run does:
   :class:`sosmc_gym.envs.wrappers.ScaledObservation` (``--residual none``: a direct agent), optionally
   in :class:`sosmc_gym.envs.wrappers.DomainRandomization` (``--randomize``: theta, tau_e, tau_m and the
   base controller's alpha resampled at every reset, ranges in :mod:`sosmc_gym.baselines.hyperparams`);
+  by default (``--vec native``) as one batched env, :class:`sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv`
+  or :class:`~sosmc_gym.envs.residual_vec.RTRobotScaledVectorEnv` through the SB3 adapter
+  (:mod:`sosmc_gym.envs.sb3_vec`), with the ``n_envs`` of :data:`sosmc_gym.baselines.hyperparams.NATIVE`;
+  ``--vec dummy`` (``subproc``) steps the scalar envs in SB3's ``DummyVecEnv`` (``SubprocVecEnv``) as before;
 - trains with the hyperparameters of :data:`sosmc_gym.baselines.hyperparams.HYPERPARAMS` (overrides with
   ``--set key=value``), TensorBoard logs in ``<out>/tb``, a progress bar;
 - every ``--eval-freq`` steps evaluates the deterministic policy on the benchmark metric
@@ -43,6 +47,7 @@ from sosmc_gym.baselines.hyperparams import (
     N_ENVS,
     RANDOMIZATION,
     TIMESTEPS,
+    VEC_MODES,
     check_override,
     get_hyperparams,
     parse_override,
@@ -180,6 +185,88 @@ def make_env_fn(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize:
         return env
 
     return _thunk
+
+
+def training_reward(reward: str = "env", divergence_penalty: bool = False, reward_clip: float | None = None) -> Any:
+    """The batched form of :class:`RewardShaping` and :class:`DivergencePenalty` for the SB3 adapter, or None.
+
+    Returns ``reward_fn(venv, reward, terminated, truncated, info)``
+    (:func:`sosmc_gym.envs.sb3_vec.sb3_vec_env`): the log tracking reward from the step's reward terms
+    (``reward="log"``), minus, on divergence, the worst per-step cost for every remaining step of the
+    row's horizon. None when the env's reward is used as it is.
+    """
+    if reward == "env" and not divergence_penalty:
+        return None
+    per_step = LOG_REWARD_WORST if reward == "log" else float(reward_clip or 100.0)
+
+    def reward_fn(venv: Any, r: np.ndarray, terminated: np.ndarray, truncated: np.ndarray, info: Any) -> np.ndarray:
+        del truncated
+        if reward == "log":
+            c = -(info["reward/tracking_r"] + info["reward/tracking_phi"])
+            r = -np.log1p(c) + info["reward/control"]
+        if divergence_penalty and terminated.any():
+            r = np.array(r, dtype=np.float64)
+            k = info["final_info"]["k"] if "final_info" in info else info["k"]
+            n_steps = np.array([ctx.n_steps for ctx in venv.contexts])  # the trainer keeps each row's horizon
+            r[terminated] -= per_step * np.maximum(0, n_steps - k)[terminated]
+        return r
+
+    return reward_fn
+
+
+def native_train_env(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize: bool, n_envs: int,
+                     variants: list[dict[str, Any]]) -> Any:
+    """The training envs of ``--vec native``: one batched residual (or direct) env in SameStep mode.
+
+    Row ``i`` has the task of ``make_env_fn``'s env ``i``: the table's reward settings, ``--context`` or
+    the variant ``variants[i]``; with ``randomize`` each row draws its plant and the base controller's
+    alpha at each of its resets (:func:`sosmc_gym.envs.wrappers.sample_randomization`, the row's generator
+    seeded with ``seed + i`` as DomainRandomization's), its base controller starting from the drawn alpha.
+    """
+    from sosmc_gym.envs.residual_vec import RTRobotResidualVectorEnv, RTRobotScaledVectorEnv
+    from sosmc_gym.envs.wrappers import sample_randomization
+    from sosmc_gym.sim.context import Context
+    from sosmc_gym.sim.params import PlantParams
+
+    kw = dict(env_kwargs)
+    context = kw.pop("context", None)
+    legacy = ("trajectory", "n_revolutions", "Ts", "u_max", "noise_std", "quantization", "plant")
+
+    def task(variant: dict[str, Any], plant: Any = None) -> Any:
+        spec = {k: v for k, v in {**kw, **variant}.items() if k in legacy}
+        if "trajectory" in spec:
+            spec["trajectory"] = resolve_trajectory(spec["trajectory"])
+        for key in ("noise_std", "quantization", "u_max"):
+            if key in spec:
+                spec[key] = tuple(spec[key])
+        if plant is not None:
+            spec["plant"] = plant
+        return Context.from_env_kwargs(**spec) if spec else Context()
+
+    shared = {k: v for k, v in kw.items() if k not in legacy}
+    contexts = [context] * n_envs if context is not None else [task(v) for v in variants]
+    space = None
+    if randomize:
+        ranges = dict(RANDOMIZATION)
+        if wrappers.get("residual") is None:
+            ranges.pop("alpha")
+
+        def sampler_for(variant: dict[str, Any]) -> Any:
+            def draw(rng: np.random.Generator, row: int) -> Any:
+                plant, alpha, _ = sample_randomization(rng, ranges, PlantParams())
+                ctx = task(variant, plant)
+                return ctx if alpha is None else ctx.with_alpha(alpha)
+
+            return draw
+
+        space = [sampler_for(v) for v in variants]
+    res = wrappers.get("residual")
+    if res is None:
+        return RTRobotScaledVectorEnv(n_envs, context=contexts, context_space=space, autoreset_mode="SameStep",
+                                      **shared)  # fmt: skip
+    base_kw = {k: v for k, v in res.get("base_kwargs", {}).items() if k != "alpha"}  # alpha: the rows' contexts
+    return RTRobotResidualVectorEnv(n_envs, base=res["base"], scale=tuple(res["scale"]), context=contexts,
+                                    context_space=space, autoreset_mode="SameStep", **base_kw, **shared)  # fmt: skip
 
 
 #: The keys of the metadata's ``"versions"`` entry (a subset of :func:`sosmc_gym.provenance.versions`).
@@ -336,9 +423,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gamma-base", type=GAMMA, default=100.0, help="adaptation gain of the base controller")
     p.add_argument("--timesteps", type=TIMESTEPS, default=500_000, help="training environment steps")
     p.add_argument("--seed", type=SEED, default=0, help="seed of the model, the envs and torch")
-    p.add_argument("--n-envs", type=N_ENVS, default=None, help="parallel envs (default: the table's)")
-    p.add_argument("--vec", choices=("dummy", "subproc"), default="dummy",
-                   help="SB3 VecEnv: the env is cheap, so the in-process DummyVecEnv is usually fastest")
+    p.add_argument("--n-envs", type=N_ENVS, default=None,
+                   help="parallel envs (default: the table's for --vec native, hyperparams.NATIVE, else HYPERPARAMS)")
+    p.add_argument("--vec", choices=VEC_MODES, default="native",
+                   help="how the training envs are stepped: native (one batched env through the SB3 adapter, "
+                        "the fastest), dummy (SB3's DummyVecEnv over scalar envs, as before) or subproc")  # fmt: skip
     p.add_argument("--randomize", action="store_true", help="domain randomization (theta, tau_e, tau_m, alpha)")
     p.add_argument("--context", type=checked(_context_file, "context file"), default=None, metavar="FILE.json",
                    help="train on this context (a Context.to_json file) instead of the default task; it is also "
@@ -496,7 +585,10 @@ def run(
         or a run folder that holds another run or is in use.
     """
     task = "direct" if args.residual == "none" else "residual"
-    hp = get_hyperparams(args.algo, task)
+    vec = getattr(args, "vec", "native")
+    if vec not in VEC_MODES:
+        raise SosmcError(f"argument --vec: must be one of {list(VEC_MODES)}, got {vec!r}")
+    hp = get_hyperparams(args.algo, task, vec)
     if args.n_envs is not None:
         _check("--n-envs", args.n_envs, N_ENVS)
         hp["n_envs"] = args.n_envs
@@ -559,11 +651,22 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
     env_kwargs = dict(hp["env"]) if context is None else {**hp["env"], "context": context}  # not in the metadata
     n_envs = hp["n_envs"]
     variants = [dict(DR_ENV_VARIANTS[i % len(DR_ENV_VARIANTS)]) if args.randomize else {} for i in range(n_envs)]
-    fns = [make_env_fn(wrappers, {**env_kwargs, **variants[i]}, args.randomize, args.seed * 1000 + i,
-                       divergence_penalty=bool(hp.get("divergence_penalty", False)), reward=hp.get("reward", "env"))
-           for i in range(n_envs)]
-    venv = VecMonitor(SubprocVecEnv(fns) if args.vec == "subproc" and n_envs > 1 else DummyVecEnv(fns))
-    venv.seed(args.seed)
+    vec = getattr(args, "vec", "native")
+    if vec == "native":
+        from sosmc_gym.envs.sb3_vec import sb3_vec_env
+
+        reward_fn = training_reward(hp.get("reward", "env"), bool(hp.get("divergence_penalty", False)),
+                                    env_kwargs.get("reward_clip"))  # fmt: skip
+        # the adapter reports the episodes (of the training reward) itself, as VecMonitor does
+        venv = sb3_vec_env(native_train_env(wrappers, env_kwargs, args.randomize, n_envs, variants), seed=args.seed,
+                           reward_fn=reward_fn)  # fmt: skip
+    else:
+        fns = [make_env_fn(wrappers, {**env_kwargs, **variants[i]}, args.randomize, args.seed * 1000 + i,
+                           divergence_penalty=bool(hp.get("divergence_penalty", False)),
+                           reward=hp.get("reward", "env"))
+               for i in range(n_envs)]
+        venv = VecMonitor(SubprocVecEnv(fns) if vec == "subproc" and n_envs > 1 else DummyVecEnv(fns))
+        venv.seed(args.seed)
 
     cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[args.algo]
     model_kw = dict(hp["model"])
@@ -586,6 +689,7 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
         "timesteps": 0,
         "requested_timesteps": args.timesteps,
         "n_envs": n_envs,
+        "vec": vec,  # native: one batched env (n_envs from hyperparams.NATIVE, chosen for throughput)
         "train_env": {"id": "RTRobot-v0", **hp["env"], **({} if context is None else {"context": context.to_dict()})},
         "eval_env": {"id": "RTRobot-v0", "kwargs": {}},
         "versions": versions(),
