@@ -365,10 +365,8 @@ def check_export_path(path: str | os.PathLike[str], force: bool = False) -> Path
         raise SosmcError(f"the export file {text!r} is a directory; give a file name ending in {list(EXPORT_FORMATS)}")
     if p.exists() and not force:
         raise SosmcError(f"the export file {text!r} exists; choose another name or pass --force (force=True)")
-    parent = p.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if parent.exists() and not parent.is_dir():
+    parent = next((d for d in p.parents if d.exists()), None)  # the nearest existing folder (created below it)
+    if parent is not None and not parent.is_dir():
         raise SosmcError(f"the export file {text!r} cannot be created: {str(parent)!r} is not a directory")
     if p.suffix.lower() == ".parquet":
         _import_pyarrow()
