@@ -10,9 +10,11 @@ per-draw metrics with far fewer Python steps:
 - **the frozen ILC** (:class:`~sosmc_gym.policies.ilc.ILCPolicy`): the same, its SOSMC rows from the
   estimate it learned and its feedforward ``u_ff[k]`` added to every row at sample ``k`` (only SOSMC
   past the end of its table, as the scalar policy does);
-- **SB3 agents** (:class:`~sosmc_gym.policies.agents.LoadedAgent`): one scalar env per draw, wrapped as the
-  agent was trained (residual or scaled observation), stepped in lockstep, with one batched
-  ``predict`` per sample over the rows still running;
+- **SB3 agents** (:class:`~sosmc_gym.policies.agents.LoadedAgent`): the batched env of their task
+  (:class:`~sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv` with each row's base controller started from
+  its draw's ``theta_hat0``, or :class:`~sosmc_gym.envs.residual_vec.RTRobotScaledVectorEnv` for a direct
+  agent) and one batched ``predict`` per sample; an agent without such an env (a base controller given as an
+  object) runs one scalar env per draw, stepped in lockstep, still with one ``predict`` per sample;
 - anything else (a user's callable, a bare SB3 model): row by row, :func:`sosmc_gym.evaluate`.
 
 Batched and scalar evaluation give the same per-draw metrics: bit for bit for the controllers and
@@ -95,19 +97,21 @@ def _check_batch(contexts: Sequence[Context], seeds: Sequence[int]) -> None:
 
 
 def rollout_vector(
-    act: Callable[[np.ndarray, np.ndarray, int], np.ndarray], contexts: Sequence[Context], seeds: Sequence[int]
-) -> list[dict[str, Any]]:
+    act: Callable[[np.ndarray, np.ndarray, int], np.ndarray], contexts: Sequence[Context], seeds: Sequence[int],
+    env: Any = None,
+) -> list[dict[str, Any]]:  # fmt: skip
     """Run one vector env row per draw until every row's episode has ended; each row's metrics.
 
-    ``act(obs (N, 14), episode_start (N,) bool, k)`` returns the actions ``(N, 2)`` for sample ``k``.
+    ``act(obs (N, n_obs), episode_start (N,) bool, k)`` returns the actions ``(N, 2)`` for sample ``k``.
     A row whose episode ended keeps being stepped (auto-reset, its results already taken) until the
-    longest episode of the batch ends.
+    longest episode of the batch ends. ``env`` (default ``RTRobotVectorEnv(N, context=contexts)``) may be
+    any batched env of the package with those contexts (the residual or the direct task's).
     """
     from ...envs.vector_env import RTRobotVectorEnv
 
     _check_batch(contexts, seeds)
     n = len(contexts)
-    env = RTRobotVectorEnv(n, context=list(contexts))
+    env = RTRobotVectorEnv(n, context=list(contexts)) if env is None else env
     obs, _ = env.reset(seed=[int(s) for s in seeds])
     done = np.zeros(n, dtype=bool)
     out: list[dict[str, Any] | None] = [None] * n
@@ -173,6 +177,54 @@ def run_frozen_ilc_batch(policy: Any, contexts: Sequence[Context], seeds: Sequen
         return command_to_action(u, u_max)
 
     return rollout_vector(act, contexts, seeds)
+
+
+def agent_vector_env(agent: Any, contexts: Sequence[Context]) -> Any:
+    """The batched env of ``agent``'s task on ``contexts``, or None if there is none.
+
+    A direct agent: :class:`~sosmc_gym.envs.residual_vec.RTRobotScaledVectorEnv`; a residual agent with a
+    named base whose ``base_kwargs`` set at most ``gamma``, ``alpha`` and ``theta_hat0``:
+    :class:`~sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv` with each row's base started from its
+    context's ``theta_hat0`` (as the leaderboard starts a residual agent's base on each task).
+    """
+    from ...envs.residual_vec import RTRobotResidualVectorEnv, RTRobotScaledVectorEnv
+
+    res = (getattr(agent, "metadata", None) or {}).get("wrappers", {}).get("residual")
+    if res is None:
+        return RTRobotScaledVectorEnv(len(contexts), context=list(contexts))
+    kw = dict(res.get("base_kwargs") or {})
+    if not isinstance(res.get("base"), str) or set(kw) - {"gamma", "alpha", "theta_hat0"}:
+        return None
+    return RTRobotResidualVectorEnv(len(contexts), base=res["base"], scale=tuple(res["scale"]), gamma=kw.get("gamma"),
+                                    context=list(contexts))  # fmt: skip
+
+
+def run_agent_batch(agent: Any, contexts: Sequence[Context], seeds: Sequence[int]) -> list[dict[str, Any]]:
+    """An SB3 agent (:class:`~sosmc_gym.policies.agents.LoadedAgent`) on every draw in its task's batched env
+    (:func:`agent_vector_env`), one ``model.predict`` of all rows per sample; a residual agent's base starts
+    from each draw's ``theta_hat0``. Agents without a batched task env run in lockstep
+    (:func:`run_agent_lockstep`)."""
+    from ...policies.agents import LoadedAgent
+
+    _check_batch(contexts, seeds)
+    env = agent_vector_env(agent, contexts)
+    if env is None:
+        def make(ctx: Context) -> Any:
+            import copy
+
+            meta = copy.deepcopy(agent.metadata)
+            res = meta["wrappers"]["residual"]
+            res["base_kwargs"] = {**res.get("base_kwargs", {}), "theta_hat0": tuple(ctx.theta_hat0)}
+            return LoadedAgent(agent.model, meta, name=agent.name)
+
+        return run_agent_lockstep(make, contexts, seeds)
+    model = agent.model
+
+    def act(obs: np.ndarray, start: np.ndarray, k: int) -> np.ndarray:
+        actions, _ = model.predict(obs, episode_start=start, deterministic=True)
+        return actions
+
+    return rollout_vector(act, contexts, seeds, env=env)
 
 
 def run_agent_lockstep(
@@ -250,10 +302,12 @@ def timed(fn: Callable[..., list[dict[str, Any]]], *args: Any) -> tuple[list[dic
 
 __all__ = [
     "RESULT_KEYS",
+    "agent_vector_env",
     "draw_result",
     "error_text",
     "failed_results",
     "rollout_vector",
+    "run_agent_batch",
     "run_agent_lockstep",
     "run_controller_batch",
     "run_frozen_ilc_batch",
