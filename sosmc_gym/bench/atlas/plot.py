@@ -102,7 +102,7 @@ def atlas_png(atlas: Atlas, dpi: int = 100) -> bytes:
         if i == 0:
             ax.set_ylabel(atlas.y.feature)
         if n > 1 or any(mm.edges for mm in atlas.maps):
-            ax.legend(loc="lower right", fontsize=6, framealpha=0.7)
+            ax.legend(loc="upper left", fontsize=6, framealpha=0.7)
     cb = fig.colorbar(mesh, ax=list(axes), shrink=0.9)
     cb.set_label("log10 rms [m]  (grey: diverged)")
     fig.suptitle(f"robustness atlas: {atlas.x.feature} x {atlas.y.feature}  ({len(atlas.xs)} x {len(atlas.ys)})",
