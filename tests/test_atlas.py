@@ -172,3 +172,22 @@ def test_cli_errors_are_one_line_exit_2(tmp_path, capsys, argv, message):
     assert err.count("\n") == 1
     assert message in err
     assert not (tmp_path / "o").exists()
+
+
+def test_cli_refuses_a_result_before_running_and_replaces_a_partial_set(tmp_path, capsys, monkeypatch):
+    import sosmc_gym.bench.atlas as atlas_mod
+
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "atlas.csv").write_text("a previous result")
+    calls = []
+    monkeypatch.setattr(atlas_mod, "run_atlas", lambda *a, **k: calls.append(1))
+    argv = ["atlas", "--nx", "2", "--ny", "2", "--no-figure", "--no-progress", "--out", str(out)]
+    assert main(argv) == 2
+    assert "not empty" in capsys.readouterr().err
+    assert calls == []  # nothing ran
+    assert (out / "atlas.csv").read_text() == "a previous result"
+    (out / ".incomplete").write_text('{"files": ["atlas.csv"]}')  # the partial set of a run that died
+    monkeypatch.undo()
+    assert main([*argv, "--bisect", "0", "-p", "pd"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["atlas.csv", "atlas.json", "boundary.csv"]

@@ -91,14 +91,13 @@ def axis_from_args(args: argparse.Namespace, a: str) -> object:
 
 def run(args: argparse.Namespace) -> int:
     """Compute the atlas, write its files, print one line per policy; returns 0."""
-    from pathlib import Path
-
     from ..bench.atlas import run_atlas
-    from ..files import check_dir_path
+    from ..files import check_dir_path, holds_anything, is_incomplete
 
     x, y = axis_from_args(args, "x"), axis_from_args(args, "y")
     out = check_dir_path(args.out)
-    if out.is_dir() and any(Path(out).iterdir()) and not args.force:  # fail before the run, not after it
+    # fail before the run, not after it (a partial set of a run that died is replaced, as claim_dir does)
+    if holds_anything(out) and not is_incomplete(out) and not args.force:
         raise SosmcError(f"the output directory {str(out)!r} is not empty; choose another one or pass --force")
     if not args.no_figure:  # a missing matplotlib is reported before the run, not after it
         from ..bench.atlas.plot import figure_class
