@@ -179,3 +179,24 @@ def test_import_without_torch_in_path():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert out.returncode == 0, out.stderr
     assert sosmc_gym.__version__
+
+
+def test_context_switched_at_reset_is_the_wrappers_task_too():
+    """reset(options={"context": ...}) on a residual env: the base controller's Ts and u_max and the phase
+    features follow the new context (they were bound once, at construction, before issue 15)."""
+    from sosmc_gym import Context
+    from sosmc_gym.sim.context import CirclePath
+
+    ctx = Context(Ts=0.005, n_revolutions=0.5, path=CirclePath(period=1.5)).replace(**{"u_max.r": 120.0})
+    switched = ResidualAction(RTRobotEnv())
+    fresh = ResidualAction(RTRobotEnv(context=ctx))
+    o1, _ = switched.reset(seed=1, options={"context": ctx})
+    o2, _ = fresh.reset(seed=1)
+    np.testing.assert_array_equal(o1, o2)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        a = rng.uniform(-1, 1, 2).astype(np.float32)
+        s1, s2 = switched.step(a), fresh.step(a)
+        np.testing.assert_array_equal(s1[0], s2[0])
+        assert s1[1] == s2[1]
+        np.testing.assert_array_equal(s1[4]["u"], s2[4]["u"])
