@@ -46,8 +46,8 @@ def _lock_cache_index(cls: Any) -> bool:
     except ImportError:  # pragma: no cover - not POSIX
         return False
     save, load = getattr(cls, "save", None), getattr(cls, "load", None)
-    if save is None or load is None or getattr(save, "_sosmc_locked", False):
-        return bool(getattr(save, "_sosmc_locked", False))
+    if save is None or load is None or getattr(save, "sosmc_cache_lock", False):
+        return bool(getattr(save, "sosmc_cache_lock", False))
 
     def _locked(method: Callable[..., Any], mode: int) -> Callable[..., Any]:
         def wrapper(self: Any, *args: Any) -> Any:
@@ -64,7 +64,7 @@ def _lock_cache_index(cls: Any) -> bool:
             finally:
                 os.close(fd)  # releases the lock
 
-        wrapper._sosmc_locked = True  # type: ignore[attr-defined]
+        wrapper.sosmc_cache_lock = True  # type: ignore[attr-defined]
         wrapper.__wrapped__ = method  # type: ignore[attr-defined]
         return wrapper
 

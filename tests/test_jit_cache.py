@@ -47,10 +47,10 @@ def _race(tmp_path, monkeypatch, save) -> dict[str, object]:
 
 def test_the_lock_is_installed():
     assert _jit.CACHE_INDEX_LOCKED
-    assert getattr(IndexDataCacheFile.save, "_sosmc_locked", False)
-    assert getattr(IndexDataCacheFile.load, "_sosmc_locked", False)
+    assert getattr(IndexDataCacheFile.save, "sosmc_cache_lock", False)
+    assert getattr(IndexDataCacheFile.load, "sosmc_cache_lock", False)
     assert _jit._lock_cache_index(IndexDataCacheFile)  # idempotent: not wrapped twice
-    assert not getattr(IndexDataCacheFile.save.__wrapped__, "_sosmc_locked", False)
+    assert not getattr(IndexDataCacheFile.save.__wrapped__, "sosmc_cache_lock", False)
 
 
 def test_concurrent_saves_keep_both_entries_with_the_lock(tmp_path, monkeypatch):

@@ -99,8 +99,9 @@ def test_random_mixed_contexts_equal_scalar_envs_bit_for_bit(mode: AutoresetMode
     sync = SyncVectorEnv([lambda c=c: RTRobotEnv(context=c) for c in contexts], autoreset_mode=mode)
     vec = RTRobotVectorEnv(num_envs=n, context=contexts, autoreset_mode=mode)
     assert vec.contexts == tuple(contexts)
-    with pytest.raises(ValueError, match="the rows differ in Ts"):
+    with pytest.raises(AttributeError, match="the rows differ in Ts"):
         _ = vec.Ts
+    assert not hasattr(vec, "n_steps")
     o_s, i_s = sync.reset(seed=5)
     o_v, i_v = vec.reset(seed=5)
     np.testing.assert_array_equal(o_v, o_s)
@@ -255,3 +256,50 @@ def test_the_task_is_invariant_under_a_rotation_about_the_axis() -> None:
     assert res.rms < 1e-4
     with pytest.raises(ValueError, match="r_d reaches 0 m"):  # through the axis: refused
         Context().replace(**{"path.x_c": 0.25})
+
+
+def test_reset_with_a_rigid_plant_is_the_rigid_plant_in_both_envs() -> None:
+    """reset(options={"plant": PlantParams(rigid=True)}) switches the motor model (unless rigid= was given)."""
+    rigid = PlantParams(rigid=True)
+    scalar = RTRobotEnv()
+    scalar.reset(seed=0, options={"plant": rigid})
+    assert scalar.rigid
+    vec = RTRobotVectorEnv(num_envs=1)
+    vec.reset(seed=0, options={"plant": rigid})
+    act = np.array([0.5, 0.5])
+    for _ in range(5):
+        o_s, _, _, _, i_s = scalar.step(act)
+        o_v, _, _, _, i_v = vec.step(act[None, :])
+        np.testing.assert_array_equal(o_v[0], o_s)
+        np.testing.assert_array_equal(i_s["f"], i_s["u"])  # rigid: the delivered force is the command
+        np.testing.assert_array_equal(i_v["f"][0], i_s["f"])
+    fixed = RTRobotEnv(rigid=False)  # rigid= given: the plant's flag does not override it
+    fixed.reset(seed=0, options={"plant": rigid})
+    assert not fixed.rigid
+
+
+def test_the_dop853_reference_tracks_a_circle_around_the_axis_as_the_env_does() -> None:
+    from sosmc_gym.bench.reference_sim import simulate_dop853
+
+    ctx = Context(n_revolutions=1.0).replace(**{"path.x_c": 0.0, "path.radius": 0.5, "path.period": 4.0})
+    env_res = sosmc_gym.evaluate(sosmc_gym.AdaptiveSOSMC(gamma=100.0), context=ctx)
+    rms_r, rms_phi = simulate_dop853(sosmc_gym.AdaptiveSOSMC(gamma=100.0), context=ctx)
+    assert rms_r is not None
+    assert rms_phi == pytest.approx(env_res.rms_phi, rel=1e-3)
+    assert rms_r == pytest.approx(env_res.rms_r, rel=1e-3, abs=1e-9)
+
+
+def test_a_context_with_unequal_motors_renders_and_plots() -> None:
+    """The renderer and the diagnostics read the env's rigid flag and the context, not a one-motor PlantParams."""
+    pytest.importorskip("matplotlib")
+    from sosmc_gym.bench.plotting import rollout_with_internals
+
+    ctx = Context().replace(**{"motor_phi.L": 6e-3})
+    env = RTRobotEnv(context=ctx, render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(np.zeros(2))
+    frame = env.render()
+    assert frame.ndim == 3
+    env.close()
+    ro = rollout_with_internals(sosmc_gym.AdaptiveSOSMC(gamma=100.0), env=RTRobotEnv(context=ctx))
+    np.testing.assert_array_equal(ro.plant.theta, ctx.theta)

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SosmcError
+from ..sim.context import Context
 from ..sim.metrics import TrackingResult
 from ..sim.params import PlantParams
 
@@ -109,8 +110,8 @@ class Rollout:
         ``t_k``), and values used at the sample, ``s_dot`` [m/s, rad/s], ``v`` [m/s, rad/s],
         ``theta_hat_dot`` [kg/s, kg m/s, kg m^2/s] with K rows (``k = 0 .. K - 1``). Only
         the signals the controller has are present.
-    plant : PlantParams
-        The simulated plant (its ``theta`` is the truth ``theta_hat`` is compared with).
+    plant : PlantParams or Context
+        The simulated plant or task (its ``theta`` is the truth ``theta_hat`` is compared with).
     label : str
         Name of the policy for titles.
     Ts : float
@@ -121,7 +122,7 @@ class Rollout:
 
     result: TrackingResult
     internals: dict[str, np.ndarray] = field(default_factory=dict)
-    plant: PlantParams = field(default_factory=PlantParams)
+    plant: PlantParams | Context = field(default_factory=PlantParams)
     label: str = ""
     Ts: float = 0.01
     window: tuple[int, int] = (200, 400)
@@ -189,7 +190,7 @@ def rollout_with_internals(
     return Rollout(
         result=result,
         internals=internals,
-        plant=base.plant,
+        plant=base.context,  # its theta (theta1 + payload, theta2, theta3) is the truth
         label=label,
         Ts=base.Ts,
         window=metric_window(base.n_steps, base.steps_per_revolution),
@@ -253,7 +254,7 @@ def _polar_to_xy(q: np.ndarray) -> np.ndarray:
 def plot_episode(
     result: TrackingResult | Rollout,
     internals: dict[str, np.ndarray] | None = None,
-    plant: PlantParams | None = None,
+    plant: PlantParams | Context | None = None,
     title: str | None = None,
     error_gain: float | None = None,
     window: tuple[int, int] | None = None,
@@ -268,8 +269,8 @@ def plot_episode(
     internals : dict of str to ndarray, optional
         Controller signals as in :attr:`Rollout.internals`; without them the figure has no
         sliding-variable and no estimate panels.
-    plant : PlantParams, optional
-        The simulated plant: its ``theta`` is drawn against ``theta_hat``. Default Table 2.
+    plant : PlantParams or Context, optional
+        The simulated plant or task: its ``theta`` is drawn against ``theta_hat``. Default Table 2.
     title : str, optional
         Figure title (the policy); the metric is appended.
     error_gain : float, optional
@@ -473,7 +474,7 @@ def _panel_sliding(ax_a: Any, ax_b: Any, t: np.ndarray, internals: dict[str, np.
         ax.grid(alpha=0.3)
 
 
-def _panel_theta(ax: Any, t: np.ndarray, theta_hat: np.ndarray, plant: PlantParams) -> None:
+def _panel_theta(ax: Any, t: np.ndarray, theta_hat: np.ndarray, plant: PlantParams | Context) -> None:
     units = ("kg", "kg m", "kg m$^2$")
     truth = plant.theta
     th = t[: len(theta_hat)]

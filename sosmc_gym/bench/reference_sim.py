@@ -214,6 +214,7 @@ def simulate_dop853(
     Ts, n, delay = context.Ts, context.n_steps, context.delay
     u_max = np.asarray(context.u_max, dtype=np.float64)
     q_d, q_dot_d, q_ddot_d = context.trajectory().polar(np.arange(n + 1) * Ts)
+    q_d[1] = np.unwrap(q_d[1])  # continuous phi_d, as the env's reference table (a path around the axis)
     ref = np.concatenate([q_d, q_dot_d, q_ddot_d]).T  # (n + 1, 6): q_d, q_dot_d, q_ddot_d per sample
     x = np.zeros(6)
     x[0:2] = ref[0, 0:2] + np.asarray(context.dq0)

@@ -219,6 +219,8 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
             check_real(name, value, unit)
         if reward_clip is not None:
             check_real("reward_clip", reward_clip, "1")
+        # rigid= fixes the motor model for good; otherwise a PlantParams (here or at reset) brings its own flag
+        self._rigid_fixed = rigid is not None
         self._rigid = (plant.rigid if plant is not None else False) if rigid is None else check_rigid(rigid)
         check_positive("rtol", rtol, "1")
         check_positive("atol", atol, "SI")
@@ -378,9 +380,10 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
             Seeds the measurement-noise generator (an int >= 0).
         options : dict, optional
             ``context`` (a :class:`~sosmc_gym.sim.context.Context`: the task of this and later episodes),
-            ``plant`` (PlantParams: replaces the context's inertial and motor parameters, kept for later
-            episodes), ``q0`` (shape (2,), [m, rad]) and ``q_dot0`` (shape (2,), [m/s, rad/s]) for this
-            episode. Unknown keys raise ValueError.
+            ``plant`` (PlantParams: replaces the context's inertial and motor parameters and, unless the env
+            was built with ``rigid=``, the motor model by ``plant.rigid``; kept for later episodes), ``q0``
+            (shape (2,), [m, rad]) and ``q_dot0`` (shape (2,), [m/s, rad/s]) for this episode. Unknown keys
+            raise ValueError.
 
         Raises
         ------
@@ -397,6 +400,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
             if not isinstance(options["plant"], PlantParams):
                 raise SosmcError(f"options['plant'] must be a PlantParams, got {type(options['plant']).__name__}")
             ctx = with_plant(ctx, options["plant"])
+        rigid = options["plant"].rigid if "plant" in options and not self._rigid_fixed else self._rigid
         table = self._ref_table if ctx is self._context else reference_table(ctx)
         x0 = initial_state(ctx, table[0])
         if "q0" in options:
@@ -404,7 +408,8 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         if "q_dot0" in options:
             x0[X_R_DOT:X_R_DOT + 2] = _vec2("q_dot0", options["q_dot0"], "m/s, rad/s")
         super().reset(seed=seed)
-        if ctx is not self._context:
+        if ctx is not self._context or rigid != self._rigid:
+            self._rigid = rigid
             self._apply_context(ctx, table)
         ref0 = self._ref_table[0]
         self._X[0] = x0

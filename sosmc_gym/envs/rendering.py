@@ -215,7 +215,7 @@ class RTRobotRenderer:
         q_d = env.reference_table[: k + 1, 0:2]
         p = np.stack([hist[:, X_R] * np.cos(hist[:, X_PHI]), hist[:, X_R] * np.sin(hist[:, X_PHI])], axis=-1)
         p_d = np.stack([q_d[:, 0] * np.cos(q_d[:, 1]), q_d[:, 0] * np.sin(q_d[:, 1])], axis=-1)
-        if env.plant.rigid:  # no motor states: the delivered force is the applied command
+        if env.rigid:  # no motor states: the delivered force is the applied command
             f = env.command_history[k - 1] if k > 0 else np.zeros(2)
         else:
             f = x[X_F : X_T + 1]

@@ -272,7 +272,7 @@ class RTRobotVectorEnv(VectorEnv):
             values = [_row_setting(ctx, name) for ctx in self._contexts]
             if any(v != values[0] for v in values[1:]):
                 rows = [i for i, v in enumerate(values) if v != values[0]]
-                raise SosmcError(
+                raise AttributeError(  # so that hasattr() and getattr(env, name, default) work
                     f"the rows differ in {name} (row 0: {values[0]!r}, rows {rows[:5]} differ): "
                     "read env.contexts for each row's"
                 )

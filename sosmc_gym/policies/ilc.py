@@ -54,9 +54,9 @@ import numpy as np
 
 from ..controllers import AdaptiveSOSMC
 from ..controllers.base import command_to_action
+from ..envs.vector_env import RTRobotVectorEnv
 from ..errors import SosmcError, check_positive
-from ..sim.dynamics import N_STATE, X_PHI, X_R
-from ..sim.kernel import N_OBS, O_Q_D, O_QBAR, observe_into, step_batch
+from ..sim.kernel import N_OBS, O_Q_D, O_QBAR
 
 #: The entries of a policy file written by :meth:`ILCPolicy.save`.
 ILC_FILE_ENTRIES = ("u_ff", "gamma", "alpha", "learning_gain", "rho", "q_cutoff", "delta", "id_rtol", "skip",
@@ -335,7 +335,8 @@ class ILCPolicy:
         Parameters
         ----------
         env : gymnasium.Env
-            The RTRobot env whose plant, path, ``Ts`` and limits are used.
+            The RTRobot env whose context (plant, motors, friction, disturbance, delay, initial state, path,
+            ``Ts``, limits; not its sensor noise) is simulated, in the native batched env.
         u_ff : ndarray, shape (N, n, 2)
             ``N`` feedforward tables [N, N m].
         rtol : float, optional
@@ -348,32 +349,24 @@ class ILCPolicy:
         """
         rt = env.unwrapped
         N, n = u_ff.shape[0], u_ff.shape[1]
-        ref = rt.trajectory.reference_table(rt.Ts, n)
-        P = np.repeat(rt.plant.as_array()[None, :], N, axis=0)
-        x0 = np.zeros(N_STATE)
-        x0[X_R:X_PHI + 1] = ref[0, 0:2]
-        X = np.repeat(x0[None, :], N, axis=0)
-        h = np.full(N, rt.Ts / 8.0)
-        k = np.zeros(N, dtype=np.int64)
-        noise = np.zeros((N, 4))
-        quant = np.zeros(2)
-        obs = np.zeros((N, N_OBS), dtype=np.float32)
-        err = np.zeros((N, 2))
-        nev = np.zeros(N, dtype=np.int64)
-        status = np.zeros(N, dtype=np.int64)
-        observe_into(x0, ref[0], noise[0], quant, obs[0], err[0])
-        obs[:] = obs[0]
-        u_max = np.asarray(rt.u_max)
-        ctrl = self._new_controller(rt.Ts, rt.u_max)
+        ctx = rt.context
+        if n > ctx.n_steps:
+            raise SosmcError(f"u_ff has {n} samples, more than the episode's n_steps={ctx.n_steps}")
+        # the env's whole task (plant, motors, friction, disturbance, delay, offsets, path, u_max), noise-free
+        quiet = ctx.replace(**{f"sensor_{j}.{f}": 0.0 for j in ("r", "phi") for f in ("noise_q", "noise_q_dot",
+                                                                                         "quantization")})  # fmt: skip
+        rows = RTRobotVectorEnv(num_envs=N, context=quiet, rigid=rt.rigid, rtol=rt.rtol if rtol is None else rtol,
+                                atol=rt.atol)  # fmt: skip
+        obs, _ = rows.reset(seed=0)
+        u_max = np.asarray(ctx.u_max)
+        ctrl = self._new_controller(ctx.Ts, ctx.u_max)
         E = np.full((N, n, 2), np.nan)
         alive = np.ones(N, dtype=bool)
         for m in range(n):
             o = np.where(alive[:, None], obs, obs[0]) if not alive.all() else obs
             u = ctrl.compute(o) + u_ff[:, m]
-            U = command_to_action(u, u_max).astype(np.float64) * u_max
-            step_batch(X, h, U, P, ref, k, noise, quant, rt.Ts, rt.rtol if rtol is None else rtol, rt.atol,
-                       obs, err, nev, status)
-            alive &= status == 0
+            obs, _, terminated, _, _ = rows.step(command_to_action(u, u_max))
+            alive &= ~terminated
             o64 = obs.astype(np.float64)
             E[alive, m, 0] = o64[alive, O_QBAR]
             E[alive, m, 1] = o64[alive, O_Q_D] * o64[alive, O_QBAR + 1]

@@ -322,7 +322,12 @@ class FigureEightPath:
 
 @dataclass(frozen=True)
 class LissajousPath:
-    """``x = x_c + a_x cos(w_x t + p_x)``, ``y = y_c + a_y sin(w_y t + p_y)``; ``period`` is one revolution."""
+    """``x = x_c + a_x cos(w_x t + p_x)``, ``y = y_c + a_y sin(w_y t + p_y)``; ``period`` is one revolution.
+
+    ``period`` is what the benchmark counts as one revolution (episode length, metric window); it is not
+    checked against ``w_x``, ``w_y``: the figure closes after ``period`` only when both are whole multiples of
+    ``2 pi / period`` (the defaults are), else the "last revolution" is the last ``period`` seconds.
+    """
 
     kind: ClassVar[str] = "lissajous"
     x_c: float = 0.5  #: centre x [m]
@@ -383,8 +388,11 @@ class CustomPath:
     def __eq__(self, other: object) -> bool:
         return isinstance(other, CustomPath) and self.path == other.path
 
-    def __hash__(self) -> int:
-        return hash(("custom", id(self.path)))
+    def __hash__(self) -> int:  # equal wrapped paths hash alike (an unhashable path: one bucket)
+        try:
+            return hash(("custom", self.path))
+        except TypeError:
+            return hash("custom")
 
     @property
     def period(self) -> float:
@@ -904,6 +912,10 @@ def _replace_group(obj: Any, feature: str, field_name: str, value: Any) -> Any:
 def _unknown_message(unknown: list[str], valid: Sequence[str], kind: str) -> str:
     parts = []
     for n in unknown:
+        if n in DERIVED_FEATURES:  # e.g. "alpha" in a stored dict
+            parts.append(f"{n!r} (a derived feature: replace() and ContextSpace take it, a context dict stores "
+                         f"{DERIVED_FEATURES[n].sets_prefix!r} instead)")  # fmt: skip
+            continue
         close = difflib.get_close_matches(n, [*valid, *DERIVED_FEATURES], n=3)
         hint = f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""
         other = [k for k in PATH_KINDS if k != kind and n in feature_names(k)]
