@@ -34,11 +34,11 @@ PHYSICS = {
     "dq0.r": Uniform(-0.01, 0.01),
     "q_dot0.phi": Uniform(-0.05, 0.05),
     "Ts": Choice((0.01, 0.005, 0.008)),
-    "n_revolutions": Choice((0.25, 0.4)),
+    "n_revolutions": Choice((0.25, 1.1)),  # 1.1: the metric window is the last revolution, k0 > 0
 }
 PATHS = [
     {"path.kind": "circle", "path.direction": Choice((1, -1)), "path.phase": Uniform(-3.0, 3.0),
-     "path.period": Uniform(1.5, 2.5)},
+     "path.period": Uniform(1.0, 1.6)},
     {"path.kind": "figure_eight", "path.period": Uniform(1.8, 2.4)},
     {"path.kind": "lissajous", "path.a_y": Uniform(0.1, 0.2), "path.w_y": Uniform(2.0, 4.0)},
 ]  # fmt: skip
@@ -107,7 +107,7 @@ def test_random_mixed_contexts_equal_scalar_envs_bit_for_bit(mode: AutoresetMode
     np.testing.assert_array_equal(o_v, o_s)
     rng = np.random.default_rng(0)
     random_rows = np.arange(n) % 5 == 4  # these diverge and terminate
-    ends = 0
+    ends = windows_checked = 0
     for t in range(260):
         a = _feedback(o_v, contexts)
         a[random_rows] = rng.uniform(-1.0, 1.0, (int(random_rows.sum()), 2))
@@ -123,7 +123,10 @@ def test_random_mixed_contexts_equal_scalar_envs_bit_for_bit(mode: AutoresetMode
             for i in np.flatnonzero(i_s.get("_final_obs", np.zeros(n, bool))):
                 np.testing.assert_array_equal(i_v["final_obs"][i], i_s["final_obs"][i])
         ends += int((te_v | tr_v).sum())
+        done_rows = np.flatnonzero(tr_v)
+        windows_checked += sum(1 for i in done_rows if contexts[i].n_steps > contexts[i].window_steps)
     assert ends > n  # several episodes per row, of different lengths
+    assert windows_checked > 0  # episodes whose metric window starts after sample 0 were compared
     assert np.isfinite(o_v).all()
 
 
