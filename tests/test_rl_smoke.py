@@ -241,3 +241,79 @@ def test_divergence_penalty_charges_the_remaining_steps():
     assert terminated  # full force and torque throw the robot off the path
     assert info["reward/divergence_penalty"] == pytest.approx(-20.0 * (400 - k))
     assert reward == pytest.approx(info["reward/tracking"] + info["reward/control"] - 20.0 * (400 - k))
+
+
+@pytest.mark.slow
+def test_native_path_is_the_default_and_dummy_keeps_the_old_one(tmp_path):
+    """``--vec native`` (default) and ``--vec dummy`` both train; the metadata records the path and n_envs."""
+    for vec in ("native", "dummy"):
+        argv = ["--algo", "ppo", "--timesteps", "128", "--eval-freq", "100000", *TINY["ppo"]]
+        if vec == "dummy":
+            argv += ["--vec", "dummy"]
+        _train(tmp_path / vec, *argv)
+        meta = json.loads((tmp_path / vec / "run" / "final.json").read_text())
+        assert meta["vec"] == vec
+        assert meta["n_envs"] == meta["hyperparams"]["n_envs"] == 2
+
+
+def test_native_is_the_default_path_with_its_own_n_envs():
+    p = argparse.ArgumentParser()
+    bt.add_arguments(p)
+    assert p.parse_args([]).vec == "native"
+    # the native table: PPO gets more rows, with the table's rollout size (the same update schedule per sample)
+    for task in ("residual", "direct"):
+        nat, old = get_hyperparams("ppo", task, "native"), get_hyperparams("ppo", task)
+        assert nat["n_envs"] >= 64
+        assert nat["n_envs"] * nat["model"]["n_steps"] == old["n_envs"] * old["model"]["n_steps"]
+        assert get_hyperparams("sac", task, "native")["n_envs"] == get_hyperparams("sac", task)["n_envs"]
+    with pytest.raises(ValueError, match="Unknown vec"):
+        get_hyperparams("ppo", "residual", "ray")
+
+
+def test_native_randomized_rows_equal_the_domain_randomization_envs():
+    """``--randomize`` on the native path: row i draws what DomainRandomization in env i draws (same seeds),
+    so its observations equal the scalar path's bit for bit, the next episode's draw included."""
+    from sosmc_gym.baselines.hyperparams import DR_ENV_VARIANTS, TRAIN_ENV
+
+    wrappers = bt.wrappers_spec("sosmc", (10.0, 20.0), 100.0)
+    rows = [0, 2]  # the default task and the noisy one
+    variants = [dict(DR_ENV_VARIANTS[i]) for i in rows]
+    venv = bt.native_train_env(wrappers, dict(TRAIN_ENV), True, len(rows), variants)
+    scalars = [bt.make_env_fn(wrappers, {**TRAIN_ENV, **v}, True, 0)() for v in variants]
+    obs, _ = venv.reset(seed=5)
+    for i, e in enumerate(scalars):
+        np.testing.assert_array_equal(obs[i], e.reset(seed=5 + i)[0])
+    first = venv.contexts
+    a = np.full((len(rows), 2), 0.05, dtype=np.float32)
+    for t in range(405):
+        obs, r, _, _, info = venv.step(a)
+        for i, e in enumerate(scalars):
+            o, rr, te, tr, _ = e.step(a[i])
+            if te or tr:
+                np.testing.assert_array_equal(info["final_obs"][i], o)
+                o, _ = e.reset()
+            np.testing.assert_array_equal(obs[i], o, err_msg=f"step {t}, row {i}")
+            assert r[i] == rr
+    assert all(c is not f for c, f in zip(venv.contexts, first, strict=True))  # a new draw at the autoreset
+
+
+def test_training_reward_is_the_batched_log_reward_and_divergence_penalty():
+    from sosmc_gym.envs.vector_env import RTRobotVectorEnv
+
+    fn = bt.training_reward("log", divergence_penalty=True)
+    assert bt.training_reward("env", False) is None
+    venv = RTRobotVectorEnv(2, reward_length_scale=1e-4, autoreset_mode="SameStep")
+    ref = [bt.DivergencePenalty(bt.RewardShaping(RTRobotEnv(reward_length_scale=1e-4)), bt.LOG_REWARD_WORST)
+           for _ in range(2)]  # fmt: skip
+    venv.reset(seed=0)
+    for e in ref:
+        e.reset(seed=0)
+    a = np.array([[0.0, 0.0], [1.0, 1.0]], dtype=np.float32)  # row 1 diverges
+    for _ in range(60):
+        _, r, te, tr, info = venv.step(a)
+        got = fn(venv, r, te, tr, info)
+        want = [e.step(a[i])[1] for i, e in enumerate(ref)]
+        np.testing.assert_allclose(got, want, rtol=1e-12)
+        if te[1]:
+            break
+    assert te[1]
