@@ -306,3 +306,23 @@ def test_a_context_with_unequal_motors_renders_and_plots() -> None:
     env.close()
     ro = rollout_with_internals(sosmc_gym.AdaptiveSOSMC(gamma=100.0), env=RTRobotEnv(context=ctx))
     np.testing.assert_array_equal(ro.plant.theta, ctx.theta)
+
+
+def test_evaluate_cli_takes_a_context_file(tmp_path, capsys) -> None:
+    import json
+
+    from sosmc_gym.cli import main
+
+    ctx = Context().replace(**{"friction_r.F_v": 20.0, "theta_hat0.theta2": 6.0})  # one component wrong
+    path = tmp_path / "task.json"
+    path.write_text(ctx.to_json())
+    assert main(["evaluate", "-c", "sosmc", "--gamma", "100", "--context", str(path), "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)[0]
+    ref = sosmc_gym.evaluate(sosmc_gym.AdaptiveSOSMC(gamma=100.0, theta_hat0=ctx.theta_hat0), context=ctx)
+    assert (row["rms_r"], row["rms_phi"]) == (ref.rms_r, ref.rms_phi)
+    assert row["theta_hat0"] == list(ctx.theta_hat0)
+    for bad in (["--context", str(path), "--tau-e", "0.01"], ["--context", str(tmp_path / "missing.json")]):
+        assert main(["evaluate", "-c", "sosmc", *bad]) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1
+        assert "--tau-e" in err or "missing.json" in err

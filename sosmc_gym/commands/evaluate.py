@@ -1,4 +1,4 @@
-"""``sosmc-gym evaluate``: reference controllers on the nominal benchmark."""
+"""``sosmc-gym evaluate``: reference controllers on the nominal benchmark, or on the task of a context file."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from ..argtypes import ALPHA, GAMMA, REVOLUTIONS, TAU_E, TAU_M, nonempty_path, nonempty_str
+from ..argtypes import ALPHA, GAMMA, REVOLUTIONS, TAU_E, TAU_M, checked, nonempty_path, nonempty_str
 from ..controllers import CONTROLLERS, make_controller
 from ..envs.evaluation import evaluate
 from ..errors import SosmcError
@@ -37,22 +37,54 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="adaptation gain scale, Gamma = gamma diag(10, 1, 1), of every adaptive controller run "
                         "(with the default set: its adaptive controllers at this gamma instead of theirs; "
                         "default: each controller's own)")  # fmt: skip
-    p.add_argument("--alpha", type=ALPHA, default=1.0,
-                   help="initial-estimate scale theta_hat(0) = alpha * nominal")
+    p.add_argument("--context", type=checked(_context_file, "context file"), default=None, metavar="FILE.json",
+                   help="run on the task of this context file (a Context.to_json file: plant, motors, friction, "
+                        "disturbance, delay, path, ...; the controllers start from its theta_hat0); not with "
+                        "--tau-e, --tau-m, --rigid, --trajectory, --revolutions (default: the benchmark)")  # fmt: skip
+    p.add_argument("--alpha", type=ALPHA, default=None,
+                   help="initial-estimate scale theta_hat(0) = alpha * nominal (default 1, or the context's)")
     p.add_argument("--tau-e", type=TAU_E, default=None,
                    help="motor electrical time constant [s] (varies L; default: Table 2, 2.5 ms)")
     p.add_argument("--tau-m", type=TAU_M, default=None,
                    help="motor mechanical time constant [s] (varies k_m; default: Table 2, 8.8 ms)")
     p.add_argument("--rigid", action="store_true", help="simulate without motor dynamics (f = u)")
-    p.add_argument("--trajectory", type=nonempty_str, default="circle", help="desired path name")
-    p.add_argument("--revolutions", type=REVOLUTIONS, default=2.0,
-                   help="episode length in revolutions")
+    p.add_argument("--trajectory", type=nonempty_str, default=None, help="desired path name (default: circle)")
+    p.add_argument("--revolutions", type=REVOLUTIONS, default=None,
+                   help="episode length in revolutions (default: 2)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--save", type=nonempty_path, default=None, metavar="FILE",
                    help="write each episode's full time series (t, q, q_dot, q_d and derivatives, u, f, theta_hat, "
                         "s, s_dot, the context, provenance) to FILE; the suffix picks the format: .mat, .npz, .csv "
                         ".parquet; with several controllers FILE-<policy>.<suffix> each (default: no file)")
     p.add_argument("--force", action="store_true", help="with --save: replace existing files (atomically)")
+
+
+def _context_file(text: str) -> Any:
+    """``--context``: the Context of a JSON file (JSON only, :func:`sosmc_gym.bench.sweep.spec.read_context_file`)."""
+    from ..bench.sweep.spec import read_context_file
+
+    return read_context_file(text)
+
+
+def context_from_args(args: argparse.Namespace) -> Any:
+    """The task the options select: ``--context`` (with ``--alpha`` applied), or the older options' task."""
+    from ..sim.context import Context
+
+    if args.context is not None:
+        options = (("--tau-e", args.tau_e), ("--tau-m", args.tau_m), ("--rigid", args.rigid or None),
+                   ("--trajectory", args.trajectory), ("--revolutions", args.revolutions))  # fmt: skip
+        given = [opt for opt, value in options if value is not None]
+        if given:
+            raise SosmcError(f"--context holds the whole task: give {given} in the context file instead")
+        return args.context if args.alpha is None else args.context.with_alpha(args.alpha)
+    plant = PlantParams()
+    if args.tau_e is not None:
+        plant = plant.with_tau_e(args.tau_e)
+    if args.tau_m is not None:
+        plant = plant.with_tau_m(args.tau_m)
+    ctx = Context.from_env_kwargs(plant=plant, trajectory=args.trajectory or "circle",
+                                  n_revolutions=2.0 if args.revolutions is None else args.revolutions)  # fmt: skip
+    return ctx.with_alpha(1.0 if args.alpha is None else args.alpha)
 
 
 def jobs_from_args(args: argparse.Namespace) -> list[tuple[str, str, dict[str, Any]]]:
@@ -107,37 +139,35 @@ def save_paths(save: Path, labels: list[str], force: bool = False) -> list[Path]
 
 
 def run(args: argparse.Namespace) -> int:
-    plant = PlantParams(rigid=args.rigid)
-    if args.tau_e is not None:
-        plant = plant.with_tau_e(args.tau_e)
-    if args.tau_m is not None:
-        plant = plant.with_tau_m(args.tau_m)
+    from ..envs.env import RTRobotEnv
+
+    ctx = context_from_args(args)
     jobs = jobs_from_args(args)
     saves = save_paths(args.save, [label for label, _, _ in jobs], args.force) if args.save is not None else None
     if args.force and args.save is None:
         raise SosmcError("--force applies to --save only (nothing else is written)")
     rows = []
     for i, (label, name, kw) in enumerate(jobs):
-        ctrl = make_controller(name, alpha=args.alpha, **kw)
+        alpha = 1.0 if ctx.alpha is None else ctx.alpha  # for the printed settings; theta_hat0 decides
+        ctrl = make_controller(name, alpha=alpha, theta_hat0=ctx.theta_hat0, **kw)  # bind_env: Ts, u_max
         if saves is None:
-            res = evaluate(ctrl, plant=plant, trajectory=args.trajectory, n_revolutions=args.revolutions)
-            rows.append({"policy": label, **ctrl.params(), **res.summary()})
+            res = evaluate(ctrl, env=RTRobotEnv(context=ctx, rigid=args.rigid))
+            rows.append({"policy": label, **ctrl.params(), "theta_hat0": list(ctx.theta_hat0), **res.summary()})
             continue
         from ..bench.export import record_episode, save_episode
-        from ..envs.env import RTRobotEnv
-        from ..sim.context import Context
 
-        ctx = Context.from_env_kwargs(plant=plant, trajectory=args.trajectory, n_revolutions=args.revolutions)
-        ctx = ctx.with_alpha(args.alpha)  # the task as the controller sees it (the env ignores theta_hat0)
-        ep = record_episode(ctrl, env=RTRobotEnv(context=ctx, rigid=plant.rigid))
+        ep = record_episode(ctrl, env=RTRobotEnv(context=ctx, rigid=args.rigid))
         save_episode(ep, saves[i], force=args.force)
         summary = {k: v for k, v in ep.summary.items() if k != "rigid"}
-        rows.append({"policy": label, **ctrl.params(), **summary, "saved": str(saves[i])})
+        rows.append({"policy": label, **ctrl.params(), "theta_hat0": list(ctx.theta_hat0), **summary,
+                     "saved": str(saves[i])})  # fmt: skip
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
-    table = Table(title=f"Benchmark: {args.trajectory}, alpha={args.alpha}, tau_e={plant.tau_e:.4g} s, "
-                        f"tau_m={plant.tau_m:.4g} s{' (rigid)' if plant.rigid else ''}")
+    task = "context file" if args.context is not None else (args.trajectory or "circle")
+    est = f"alpha={ctx.alpha:g}" if ctx.alpha is not None else f"theta_hat0={list(ctx.theta_hat0)}"
+    table = Table(title=f"Benchmark: {task}, {est}, tau_e={ctx.motor_r.tau_e:.4g} s, "
+                        f"tau_m={ctx.motor_r.tau_m:.4g} s{' (rigid)' if args.rigid else ''}")
     for col in ("policy", "rms_r [m]", "rms_phi [m]", "diverged", "peak |u| [N, N m]"):
         table.add_column(col, justify="left" if col == "policy" else "right")
     def fmt(v: float | None) -> str:
