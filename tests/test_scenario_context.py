@@ -132,7 +132,7 @@ def test_bad_contexts_and_legacy_combinations_are_refused():
         Scenario("x", "d", plant=_P.as_rigid())
     # a legacy combination that is not a valid context: the scenario is named, the context's reason given
     with pytest.raises(SosmcError, match="scenario 'x': the path leaves the workspace"):
-        Scenario("x", "d", trajectory=Circle(radius=0.6))
+        Scenario("x", "d", trajectory=Circle(radius=0.5))  # through the rotation axis
     with pytest.raises(SosmcError, match="seed must be an integer >= 0"):
         Scenario("x", "d", Context(), seed=-1)
 
