@@ -71,6 +71,7 @@ nav:
   - Installation: install.md
   - Environments: environments.md
   - Contexts: contexts.md
+  - Atlas and export: atlas.md
   - Reference controllers: controllers.md
   - The metric: metric.md
   - The leaderboard: leaderboard.md
