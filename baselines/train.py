@@ -632,9 +632,26 @@ def _check_device(device: str) -> None:
             raise SosmcError(f"--device {device}: no such device on this machine (torch {torch.__version__})")
 
 
+def avoid_openmp_clash() -> None:
+    """Use numba's ``workqueue`` threading layer in a training process (if numba has not started one yet).
+
+    Once torch has run, numba's default ``omp`` layer, started by the first call of a kernel that holds a
+    parallel path (the batched env's integrator), made every later torch operation up to 18 times slower on
+    this machine (two OpenMP runtimes in one process). The training envs integrate on one thread, so the layer
+    is never used for work; ``workqueue`` has no OpenMP runtime.
+    """
+    import numba
+
+    try:
+        numba.threading_layer()  # raises ValueError while no layer is launched
+    except ValueError:
+        numba.config.THREADING_LAYER = "workqueue"
+
+
 def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict[str, Any], task: str, name: str,
            out: Path) -> int:
     """The training of :func:`run`, in the claimed run folder ``out``."""
+    avoid_openmp_clash()
     import stable_baselines3 as sb3
     import torch
     from stable_baselines3.common.noise import NormalActionNoise
