@@ -317,3 +317,17 @@ def test_training_reward_is_the_batched_log_reward_and_divergence_penalty():
         if te[1]:
             break
     assert te[1]
+
+
+def test_training_process_uses_numbas_workqueue_layer():
+    """A training process keeps numba off OpenMP (its omp layer next to torch's slowed torch down 5-18x)."""
+    import subprocess
+    import sys
+
+    code = ("import numba; from sosmc_gym.baselines.train import avoid_openmp_clash; avoid_openmp_clash(); "
+            "from sosmc_gym.envs.residual_vec import RTRobotResidualVectorEnv; import numpy as np; "
+            "e = RTRobotResidualVectorEnv(2); e.reset(seed=0); e.step(np.zeros((2, 2), dtype=np.float32)); "
+            "from sosmc_gym.sim.integrate import bs32_zoh_rows_parallel; "
+            "assert numba.config.THREADING_LAYER == 'workqueue', numba.config.THREADING_LAYER")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == 0, out.stderr
