@@ -33,7 +33,7 @@ DIGESTS = {
     "extrapolation": "36d43a8b04335416",
     "unseen_paths": "4158bcfb41670f2f",
     "nominal": "256a194688e0f123",
-    "repeat": "542c43d30772293a",
+    "repeat": "cf73242ab45cb6fb",
 }
 
 

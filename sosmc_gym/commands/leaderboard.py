@@ -1,9 +1,16 @@
-"""``sosmc-gym leaderboard``: rank every policy on the versioned scenario suite.
+"""``sosmc-gym leaderboard``: rank every policy on the versioned benchmark suite.
 
-Runs the reference controllers, the ILC policy, every shipped RL agent and the user's
-``--policy`` entries on every scenario of :mod:`sosmc_gym.bench.scenarios`, prints the ranking and
-writes ``leaderboard.{md,csv,json}`` plus PNG plots into ``--out`` (a new ``DIR-2``, ``DIR-3``
-... if ``DIR`` already holds a result, unless ``--force``).
+Suite 2.0 (the default, :mod:`sosmc_gym.bench.suite2`): the reference controllers, the shipped
+(frozen) ILC, every shipped RL agent and the user's ``--policy`` entries on every set of the
+tracks ``generalization`` (the headline: the held-out test sets ``interpolation``, ``extrapolation``,
+``unseen_paths``), ``nominal`` and ``repeat`` (where the ILC re-learned on each draw is ranked too);
+``--track``/``--set`` (repeatable) select. It prints the rankings (generalization first) and writes
+``leaderboard.{md,csv,json}`` plus performance-profile PNGs into ``--out`` (a new ``DIR-2``, ``DIR-3``
+... if ``DIR`` already holds a result, unless ``--force``). An unknown suite, track or set name exits
+with status 2 and one line listing the valid ones.
+
+``--suite 1.0`` runs the suite of :mod:`sosmc_gym.bench.scenarios` as before (same numbers, same
+files); ``--scenario`` and ``--context`` are options of that suite and imply it.
 
 ``--context FILE`` (repeatable) ranks the policies on a task of your own: ``FILE`` is the JSON of
 :meth:`~sosmc_gym.sim.context.Context.to_json` (only parsed, never executed), the scenario is named
@@ -27,7 +34,11 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from ..argtypes import WORKERS, float_range, nonempty_path, nonempty_str
 from ..bench.backends import add_backend_arguments
 from ..bench.scenarios import SCENARIOS, Scenario, get_scenario, scenario_from_file
+from ..bench.suite2.sets import SETS, TRACKS
 from ..errors import SosmcError
+
+#: Benchmark suites of ``--suite``.
+SUITES = ("2.0", "1.0")
 
 #: Width [characters] of the printed table when the output is not a terminal.
 FULL_TABLE_WIDTH = 200
@@ -45,8 +56,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", "-p", action="append", type=nonempty_str, default=[], metavar="SPEC",
                    help="extra policy to rank (repeatable): 'module:callable' or an SB3 model file .zip "
                         "(WARNING: loading a model unpickles it and can run code: trusted files only)")  # fmt: skip
+    p.add_argument("--suite", default=None, metavar="VERSION",
+                   help=f"benchmark suite: one of {list(SUITES)} (default 2.0; --scenario/--context imply 1.0)")
+    p.add_argument("--track", action="append", default=None, metavar="NAME",
+                   help=f"suite 2.0: run only these tracks (repeatable); one of {list(TRACKS)}")
+    p.add_argument("--set", dest="sets", action="append", default=None, metavar="NAME",
+                   help=f"suite 2.0: run only these sets (repeatable); one of {list(SETS)}")
     p.add_argument("--scenario", "-s", action="append", default=None, metavar="NAME",
-                   help=f"run only these scenarios (repeatable); one of {list(SCENARIOS)}")
+                   help=f"suite 1.0: run only these scenarios (repeatable); one of {list(SCENARIOS)}")
     p.add_argument("--context", action="append", type=nonempty_path, default=[], metavar="FILE",
                    help="also rank on the task of this context file (repeatable): the JSON of Context.to_json, "
                         "scenario named after the file stem; without --scenario only these contexts run")
@@ -59,8 +76,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="worker processes, or CPUs of a local Ray runtime (1: run in this process)")
     add_backend_arguments(p)  # --backend {local,ray}, --address
     p.add_argument("--episode-timeout", type=float_range(0.0, 86400.0, lo_open=True, unit="s"), default=600.0,
-                   metavar="SECONDS", help="wall-clock limit of one episode; a policy over it is recorded as failed "
-                                           "('timeout after N s') and the run goes on")  # fmt: skip
+                   metavar="SECONDS", help="wall-clock limit of one episode (suite 2.0: of one policy on one set); a "
+                                           "policy over it is recorded as failed ('timeout after N s') and the run "
+                                           "goes on")  # fmt: skip
     p.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -68,6 +86,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _command_line(args: argparse.Namespace) -> list[str]:
     """The equivalent command line of the parsed ``args`` (for the provenance)."""
     cmd = ["sosmc-gym", "leaderboard", "--out", str(args.out), "--jobs", str(args.jobs)]
+    if getattr(args, "suite", None):
+        cmd += ["--suite", args.suite]
+    for name in getattr(args, "track", None) or []:
+        cmd += ["--track", name]
+    for name in getattr(args, "sets", None) or []:
+        cmd += ["--set", name]
     for text in args.policy:
         cmd += ["--policy", text]
     for name in args.scenario or []:
@@ -160,6 +184,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         with handle_signals():  # SIGTERM unwinds like Ctrl-C: the pool's workers are killed
+            if choose_suite(args) == "2.0":
+                return run_suite2_command(args)
             console = Console()
             err = Console(stderr=True, soft_wrap=True)
             contexts = context_scenarios(getattr(args, "context", None) or [])
@@ -244,3 +270,98 @@ def run(args: argparse.Namespace) -> int:
             raise  # the command line's KeyboardInterrupt handling: "interrupted", status 130
         print(f"sosmc-gym leaderboard: terminated by {signal.Signals(exc.signum).name}", file=sys.stderr)
         return 128 + exc.signum
+
+
+def choose_suite(args: argparse.Namespace) -> str:
+    """``--suite``, else ``"1.0"`` with ``--scenario``/``--context``, else ``"2.0"``; unknown or mixed options
+    raise :class:`SosmcError` (one line, listing the valid names)."""
+    suite = getattr(args, "suite", None)
+    v1 = bool(getattr(args, "scenario", None) or getattr(args, "context", None))
+    v2 = bool(getattr(args, "track", None) or getattr(args, "sets", None))
+    if suite is not None and suite not in SUITES:
+        raise SosmcError(f"unknown suite {suite!r}. Valid suites: {list(SUITES)}")
+    suite = suite or ("1.0" if v1 else "2.0")
+    if suite == "2.0" and v1:
+        raise SosmcError(f"--scenario and --context are suite-1.0 options; suite 2.0 selects with --track "
+                         f"{list(TRACKS)} and --set {list(SETS)}")  # fmt: skip
+    if suite == "1.0" and v2:
+        raise SosmcError(f"--track and --set are suite-2.0 options; suite 1.0 selects with --scenario "
+                         f"{list(SCENARIOS)}")
+    return suite
+
+
+#: Label of the ILC re-learned on each draw of the repeat track.
+ILC_RELEARN_LABEL = "ILC re-learned on the task"
+
+
+def run_suite2_command(args: argparse.Namespace) -> int:
+    """The suite-2.0 leaderboard (see the module docstring); returns the exit status."""
+    from ..bench.backends import call_with_timeout, must_propagate
+    from ..bench.leaderboard import default_policies, parse_user_policy
+    from ..bench.leaderboard.output import check_out_dir, claim_out_dir
+    from ..bench.leaderboard.output2 import plot_profiles, rich_tables, write_results2
+    from ..bench.leaderboard.policies import PolicySpec
+    from ..bench.leaderboard.suite2 import ILC_TRIALS, run_suite2, select
+    from ..sim.context import Context
+
+    console = Console()
+    err = Console(stderr=True, soft_wrap=True)
+    tracks, sets = select(args.track, args.sets)  # unknown names: one line listing the valid ones
+    out = check_out_dir(args.out)
+    check_out_writable(out)
+    timeout = args.episode_timeout
+    specs, skipped = default_policies(include_agents=not args.no_agents, include_ilc=not args.no_ilc)
+    if not args.no_ilc and "repeat" in tracks:
+        specs.append(PolicySpec(f"{ILC_RELEARN_LABEL} ({ILC_TRIALS} trials)", "ilc", "sosmc_gym.policies.ilc"))
+    probe = Scenario("nominal-probe", "the nominal task", context=Context(), seed=0)
+    for text in args.policy:
+        spec = parse_user_policy(text)
+        if spec.label in [s.label for s in specs] and spec.kind in ("agent", "sb3"):
+            spec = replace(spec, label=f"{spec.label} ({Path(spec.target).parent.name})")
+        if spec.label in [s.label for s in specs]:
+            raise SosmcError(f"policy {spec.label!r} is already in the leaderboard")
+        try:
+            call_with_timeout(spec.build, (probe,), {}, timeout)
+        except BaseException as exc:
+            if must_propagate(exc):
+                raise
+            why = " ".join(f"{type(exc).__name__}: {exc}".split())
+            raise SosmcError(f"--policy {text!r} cannot be loaded: {why}") from exc
+        specs.append(spec)
+    if args.no_agents:
+        skipped.append({"label": "RL agents", "reason": "--no-agents"})
+    if args.no_ilc:
+        skipped.append({"label": "ILC", "reason": "--no-ilc"})
+    for s in skipped:
+        err.print(f"[yellow]skipped {s['label']}: {s['reason']}")
+    columns = (TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TimeElapsedColumn())  # fmt: skip
+    with Progress(*columns, console=err, disable=args.no_progress, transient=True) as bar:
+        task = bar.add_task(f"{len(specs)} policies x {len(sets)} sets", total=None)
+        lb = run_suite2(specs, tracks=args.track, sets=args.sets, jobs=args.jobs, skipped=skipped,
+                        progress=lambda done, total: bar.update(task, completed=done, total=total),
+                        argv=_command_line(args), backend=args.backend, address=args.address,
+                        timeout=timeout)  # fmt: skip
+    with claim_out_dir(out, force=args.force) as claim:
+        out_dir = claim.path
+        if out_dir != out:
+            err.print(f"[yellow]{out} already holds a result or is being written; writing to {out_dir} "
+                      "(use --force to overwrite)")  # fmt: skip
+        plots: list[Path] = []
+        if not args.no_plots:
+            try:
+                import matplotlib  # noqa: F401
+            except ImportError:
+                err.print("[yellow]no plots: matplotlib is not installed (pip install sosmc-gym[plots])")
+            else:
+                plots = plot_profiles(lb.report, claim)
+        paths = write_results2(claim, lb.report, [p.name for p in plots])
+    if not console.is_terminal:
+        console = Console(width=max(console.width, FULL_TABLE_WIDTH))
+    for table in rich_tables(lb.report):
+        console.print(table)
+    prov = lb.report["provenance"]
+    n_draws = sum(len(e["runs"]) for p in lb.report["policies"] for e in p["sets"].values())
+    console.print(f"{n_draws} draws of {len(specs)} policies on {len(sets)} sets in {prov['wall_time_s']:.1f} s "
+                  f"with {args.jobs} worker(s); wrote {', '.join(str(p) for p in [*paths, *plots])}")  # fmt: skip
+    return 0

@@ -430,6 +430,10 @@ def write_results(out_dir: Path | ResultDir, report: dict[str, Any], plots: Sequ
     return paths
 
 
+#: Public names of the table helpers (for the suite-2.0 outputs).
+md_table = _md_table
+format_um = _um
+
 __all__ = [
     "CSV_COLUMNS",
     "RESULT_FILES",
@@ -439,7 +443,9 @@ __all__ = [
     "claim_out_dir",
     "compact_rows",
     "effort_rows",
+    "format_um",
     "has_result",
+    "md_table",
     "policy_errors",
     "provenance",
     "render_csv",

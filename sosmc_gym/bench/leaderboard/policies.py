@@ -278,6 +278,17 @@ def _cached_agent(target: str | Path) -> Any:
     return _AGENT_CACHE[key]
 
 
+def cached_agent(target: str | Path) -> Any:
+    """The :class:`~sosmc_gym.policies.agents.LoadedAgent` of ``target`` (a shipped agent's bare name, checked
+    against the manifest, or a model path), loaded once per process and shared (do not change it)."""
+    return _cached_agent(target)
+
+
+def single_thread_torch() -> None:
+    """Run torch on one thread (results independent of the thread count, no oversubscription in workers)."""
+    _single_thread_torch()
+
+
 def _fresh_agent(
     target: str | Path, alpha: float | None, theta_hat0: tuple[float, float, float] | None = None
 ) -> Any:
@@ -551,6 +562,7 @@ __all__ = [
     "REFERENCE_POLICIES",
     "SHIPPED_ILC",
     "PolicySpec",
+    "cached_agent",
     "default_policies",
     "ilc_specs",
     "load_sb3_model",
@@ -559,4 +571,5 @@ __all__ = [
     "resolve_callable",
     "shipped_agent_specs",
     "shipped_ilc_specs",
+    "single_thread_torch",
 ]
