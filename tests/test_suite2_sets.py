@@ -33,7 +33,7 @@ DIGESTS = {
     "extrapolation": "36d43a8b04335416",
     "unseen_paths": "4158bcfb41670f2f",
     "nominal": "256a194688e0f123",
-    "repeat": "cf73242ab45cb6fb",
+    "repeat": "934103f21359a825",
 }
 
 

@@ -15,8 +15,10 @@ on (as CARL, Procgen and Meta-World do). Suite 2.0 defines, from the context spa
   (clockwise circles, other start phases, larger-and-faster and smaller-and-slower circles, figure
   eights, ellipses; plants from the train ranges);
 - ``nominal``: the paper's benchmark task (SPEC sections 1 to 5), one draw;
-- ``repeat``: 4 seeded draws of ``train`` (few: re-learning the ILC costs 10 to 20 s per draw) on which
-  policies that learn across repeated trials of the very task (the ILC) are scored besides ``nominal``.
+- ``repeat``: 4 seeded draws of ``train`` with the period fixed at 2 s, on which policies that learn across
+  repeated trials of the very task (the ILC) are scored besides ``nominal`` (few, and 400 samples long:
+  re-learning the ILC costs about 5 s per draw of 400 samples, its identification grows with the square of
+  the length and its update with the cube).
 
 **Seed streams.** A set is a list of components, each a ContextSpace sampled with its own seed
 (:meth:`~sosmc_gym.sim.context.ContextSpace.sample`: one PCG64 stream per feature, keyed by the seed and
@@ -265,7 +267,8 @@ def _build_sets() -> dict[str, DrawSet]:
         DrawSet("nominal", "benchmark", 0,
                 (Component("nominal", ContextSpace({}), 1, 0, "the paper's task (SPEC 1 to 5)"),),
                 "the paper's nominal benchmark task"),
-        DrawSet("repeat", "repeat", _seed(5), _components(_seed(5), [("train", TRAIN_SPACE, 4, "")]),
+        DrawSet("repeat", "repeat", _seed(5),
+                _components(_seed(5), [("train_period_2s", _space({"path.period": 2.0}), 4, "train, period 2 s")]),
                 "draws of train on which learning across repeated trials is scored (repeat track)"),
     ]
     return {s.name: s for s in sets}
