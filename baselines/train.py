@@ -65,6 +65,7 @@ from sosmc_gym.argtypes import (
 )
 from sosmc_gym.errors import SosmcError
 from sosmc_gym.files import ResultDir, atomic_write, check_dir_path, claim_dir, holds_anything
+from sosmc_gym.sim.context import Context
 
 
 def eval_scenarios(randomize: bool, context: Any = None) -> list[Any]:
@@ -707,7 +708,9 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
         "requested_timesteps": args.timesteps,
         "n_envs": n_envs,
         "vec": vec,  # native: one batched env (n_envs from hyperparams.NATIVE, chosen for throughput)
-        "train_env": {"id": "RTRobot-v0", **hp["env"], **({} if context is None else {"context": context.to_dict()})},
+        # the task trained on, always as a Context (the default one without --context; --randomize varies it, see
+        # "randomize"), so that the metadata round-trips to the context it came from
+        "train_env": {"id": "RTRobot-v0", **hp["env"], "context": (context or Context()).to_dict()},
         "eval_env": {"id": "RTRobot-v0", "kwargs": {}},
         "versions": versions(),
         "git_commit": git_commit(),

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sosmc_gym.sim.context import Context
+
 pytest.importorskip("stable_baselines3")
 
 from sosmc_gym.baselines import train as bt
@@ -62,6 +64,7 @@ def test_tiny_training_saves_loads_and_evaluates(tmp_path, algo):
     assert meta["training_timesteps"] >= 256
     assert meta["versions"]["stable_baselines3"]
     assert "--algo " + algo in meta["command"]
+    assert Context.from_dict(meta["train_env"]["context"]) == Context()  # the task trained on, as a Context
     nominal = meta["evaluation"]["nominal"]
     assert nominal["sosmc_g100"]["rms_r"] == pytest.approx(4.0826e-5, rel=1e-3)
 

@@ -326,3 +326,17 @@ def test_evaluate_cli_takes_a_context_file(tmp_path, capsys) -> None:
         err = capsys.readouterr().err
         assert len(err.strip().splitlines()) == 1
         assert "--tau-e" in err or "missing.json" in err
+
+
+def test_scaled_observation_follows_a_context_switched_at_reset() -> None:
+    """The direct agents' phase features use the period of the current episode's path."""
+    from sosmc_gym.envs.wrappers import ScaledObservation
+
+    fast = Context().replace(**{"path.period": 1.5})
+    switched = ScaledObservation(RTRobotEnv())
+    switched.reset(seed=0, options={"context": fast})
+    fresh = ScaledObservation(RTRobotEnv(context=fast))
+    fresh.reset(seed=0)
+    for _ in range(40):
+        a = np.array([0.01, 0.02])
+        np.testing.assert_array_equal(switched.step(a)[0], fresh.step(a)[0])

@@ -404,14 +404,14 @@ class ScaledObservation(gym.ObservationWrapper):
         self._rt = _rtrobot(env)
         self.observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, shape=(len(SCALED_OBS_NAMES),), dtype=np.float32)
         self.obs_names = SCALED_OBS_NAMES
-        self._omega = 2.0 * np.pi / self._rt.trajectory.period
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
         rt = self._rt
         t = rt.t
+        omega = 2.0 * np.pi / rt.trajectory.period  # of the current episode's path (a context may switch at reset)
         o = np.nan_to_num(np.asarray(observation, dtype=np.float64)[:N_OBS], nan=0.0)
         feat = np.concatenate([
             o / _OBS_SCALE,
-            [np.sin(self._omega * t), np.cos(self._omega * t), t / (rt.n_steps * rt.Ts)],
+            [np.sin(omega * t), np.cos(omega * t), t / (rt.n_steps * rt.Ts)],
         ])  # fmt: skip
         return np.clip(feat, -OBS_CLIP, OBS_CLIP).astype(np.float32)
