@@ -150,3 +150,18 @@ def test_cli_suite2_writes_the_files(tmp_path, capsys: pytest.CaptureFixture[str
     assert report["provenance"]["command"][:4] == ["sosmc-gym", "leaderboard", "--out", str(out)]
     assert (out / "leaderboard.md").exists()
     assert (out / "leaderboard.csv").exists()
+
+
+def test_which_suite_runs() -> None:
+    """2.0 by default; --suite 1.0, --scenario or --context run suite 1.0 (the run() of before)."""
+    from sosmc_gym.cli import build_parser
+    from sosmc_gym.commands.leaderboard import choose_suite
+
+    def suite(*argv: str) -> str:
+        return choose_suite(build_parser(load=["leaderboard"]).parse_args(["leaderboard", *argv]))
+
+    assert suite() == "2.0"
+    assert suite("--track", "nominal") == "2.0"
+    assert suite("--suite", "1.0") == "1.0"
+    assert suite("-s", "nominal") == "1.0"
+    assert suite("--suite", "1.0", "-s", "nominal") == "1.0"
