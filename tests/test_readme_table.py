@@ -1,7 +1,9 @@
-"""The README's leaderboard table is what the shipped policies give.
+"""The leaderboard tables of the README and the docs are what the shipped policies give.
 
-The table in README.md is the output of ``sosmc-gym leaderboard`` (suite 1.0, all shipped policies). This test
-runs the same leaderboard and compares it with the README, row by row:
+README.md shows the suite-2.0 generalization ranking of ``sosmc-gym leaderboard``: it must be the table of the
+run that docs/leaderboard.md reproduces, and its reference-controller rows what a fresh run prints (numpy and
+numba only: equal to the digit). docs/leaderboard.md also keeps the suite-1.0 table (``--suite 1.0``, all
+shipped policies); this test runs that leaderboard and compares it with the docs, row by row:
 
 - reference controllers and the shipped ILC (numpy and numba only, reproducible to the digit across machines):
   every printed cell is equal as a string, and so is their order;
@@ -22,7 +24,10 @@ import pytest
 from sosmc_gym.bench.leaderboard import default_policies, run_leaderboard
 from sosmc_gym.bench.leaderboard.output import table_rows
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+#: The suite-1.0 table lives in the leaderboard page of the docs since suite 2.0 became the default.
+SUITE1_PAGE = ROOT / "docs" / "leaderboard.md"
 
 #: Relative tolerance of an RL agent's printed per-scenario RMS. benchmarks/torch_reproducibility.py (15 forced
 #: kernel configurations of torch/MKL/oneDNN on one CPU, output in benchmarks/torch_reproducibility.out.txt) moved
@@ -43,10 +48,10 @@ AGENT_SCORE_RTOL = {"RL ppo_direct": 0.25}
 DEFAULT_AGENT_SCORE_RTOL = 2e-2
 
 
-def readme_table() -> tuple[list[str], list[list[str]]]:
-    """Header and rows of the first leaderboard table (``| rank | policy | score | ...``) in README.md."""
-    lines = README.read_text().splitlines()
-    start = next(i for i, line in enumerate(lines) if line.startswith("| rank | policy | score |"))
+def markdown_table(path: Path, head: str) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the first markdown table of ``path`` whose header line starts with ``head``."""
+    lines = path.read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(head))
     header = [c.strip() for c in lines[start].strip("|").split("|")]
     rows = []
     for line in lines[start + 2:]:
@@ -74,6 +79,38 @@ def tables() -> tuple[tuple[list[str], list[list[str]]], tuple[list[str], list[l
     assert not skipped, skipped
     lb = run_leaderboard(specs, jobs=2)
     return readme_table(), table_rows(lb.report)
+
+
+def readme_table() -> tuple[list[str], list[list[str]]]:
+    """The suite-1.0 table (``| rank | policy | score | ...``) of docs/leaderboard.md."""
+    return markdown_table(SUITE1_PAGE, "| rank | policy | score |")
+
+
+GENERALIZATION_HEAD = "| rank | policy | fail % [95% CI] | IQM rho [95% CI] |"
+
+
+def test_readme_shows_the_generalization_ranking_of_the_documented_run() -> None:
+    """The README's table is the generalization table of the run whose leaderboard.md the docs reproduce."""
+    assert markdown_table(README, GENERALIZATION_HEAD) == markdown_table(SUITE1_PAGE, GENERALIZATION_HEAD)
+
+
+def test_readme_generalization_rows_of_the_controllers_are_what_a_run_prints() -> None:
+    """The reference controllers on the generalization track, re-run: every cell but the rank and the
+    nominal column (another track's set) is equal as printed."""
+    from sosmc_gym.bench.leaderboard.output2 import track_rows
+    from sosmc_gym.bench.leaderboard.policies import reference_specs
+    from sosmc_gym.bench.leaderboard.suite2 import run_suite2
+
+    header, rows = markdown_table(README, GENERALIZATION_HEAD)
+    lb = run_suite2(reference_specs(), tracks=["generalization"], jobs=1)
+    h_now, rows_now = track_rows(lb.report, "generalization")
+    now = {r[1]: dict(zip(h_now, r, strict=True)) for r in rows_now}
+    controllers = [dict(zip(header, r, strict=True)) for r in rows if r[1] in now]
+    assert len(controllers) == len(reference_specs()) >= 7
+    for row in controllers:
+        for col in h_now:
+            if col != "rank":
+                assert row[col] == now[row["policy"]][col], f"{row['policy']} {col}: README {row[col]} != now"
 
 
 def test_readme_lists_the_same_policies_and_scenarios(tables) -> None:
