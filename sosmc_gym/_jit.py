@@ -73,6 +73,21 @@ def _lock_cache_index(cls: Any) -> bool:
     return True
 
 
+#: numba's threading layer for the batched integrator's parallel path (``RTRobotVectorEnv(num_threads > 1)``)
+#: unless the user chose one (``NUMBA_THREADING_LAYER``): ``workqueue``, numba's own, has no OpenMP runtime.
+#: With numba's default (``omp`` where available) a process that also runs torch had two OpenMP runtimes, and
+#: once the first call of a kernel with a parallel path launched numba's, every torch operation got up to 18x
+#: slower (measured in training; a shipped agent's suite-2.0 generalization evaluation took 23.5 s against
+#: 13.9 s with ``workqueue``, the whole process on this machine). Our parallel regions are coarse row blocks
+#: launched from one Python thread, which ``workqueue`` serves as well.
+DEFAULT_THREADING_LAYER = "workqueue"
+
+if HAVE_NUMBA and "NUMBA_THREADING_LAYER" not in os.environ:  # pragma: no branch
+    try:
+        _numba.threading_layer()  # raises ValueError while no layer is launched: then choose ours
+    except ValueError:
+        _numba.config.THREADING_LAYER = DEFAULT_THREADING_LAYER
+
 if HAVE_NUMBA:  # pragma: no branch
     try:
         from numba.core.caching import IndexDataCacheFile as _IndexDataCacheFile

@@ -62,3 +62,30 @@ def test_without_the_lock_the_race_loses_an_entry(tmp_path, monkeypatch):
     """The control: numba's own save in the same interleaving (so the test above can fail)."""
     got = _race(tmp_path, monkeypatch, IndexDataCacheFile.save.__wrapped__)
     assert got != {"sig_float32": "code for float32", "sig_float64": "code for float64"}
+
+
+_LAYER_PROBE = (
+    "import numpy as np, numba\n"
+    "from sosmc_gym.envs.vector_env import RTRobotVectorEnv\n"
+    "env = RTRobotVectorEnv(num_envs=4, num_threads=2)\n"
+    "env.reset(seed=0)\n"
+    "env.step(np.zeros((4, 2)))\n"
+    "print(numba.threading_layer())\n"
+)
+
+
+@pytest.mark.parametrize(("env_value", "expected"), [(None, "workqueue"), ("omp", "omp")])
+def test_the_parallel_path_runs_on_numbas_own_threading_layer(env_value, expected):
+    """No second OpenMP runtime beside torch's (it made torch up to 18x slower); a user's choice is kept."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_THREADING_LAYER"}
+    if env_value is not None:
+        env["NUMBA_THREADING_LAYER"] = env_value
+    out = subprocess.run([sys.executable, "-c", _LAYER_PROBE], capture_output=True, text=True, env=env, timeout=600)
+    if out.returncode != 0 and env_value == "omp" and "threading layer" in out.stderr.lower():
+        pytest.skip("numba's omp layer is not available on this machine")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == expected
