@@ -61,7 +61,15 @@ from typing import Any
 import numpy as np
 
 from ..errors import SosmcError, check_positive
-from ..sim.context import CirclePath, Context, CustomPath, FigureEightPath, Sensor
+from ..sim.context import (
+    MAX_CONTEXT_FILE_BYTES,
+    CirclePath,
+    Context,
+    CustomPath,
+    FigureEightPath,
+    Sensor,
+    read_context_file,
+)
 from ..sim.params import PlantParams
 from ..sim.trajectories import TRAJECTORIES, CartesianPath
 
@@ -84,7 +92,6 @@ ENCODER_RESOLUTION = (1e-5, 1e-5)
 LEGACY_KEYWORDS = ("plant", "trajectory", "n_revolutions", "noise_std", "quantization", "alpha")
 
 #: Largest context file :func:`scenario_from_file` reads [bytes] (a context is about 1.3 kB of JSON).
-MAX_CONTEXT_FILE_BYTES = 1_000_000
 
 
 def _check_name(name: object) -> None:
@@ -353,25 +360,7 @@ def scenario_from_file(path: str | Path, seed: int = DEFAULT_SEED) -> Scenario:
     """
     p = Path(path)
     where = f"context file {str(p)!r}"
-    if not p.is_file():
-        why = "no such file" if not p.exists() else "not a regular file"
-        raise SosmcError(f"{where}: {why}")
-    try:
-        with p.open("rb") as fh:
-            data = fh.read(MAX_CONTEXT_FILE_BYTES + 1)
-    except OSError as exc:
-        raise SosmcError(f"{where}: cannot read it ({exc.strerror or type(exc).__name__})") from None
-    if len(data) > MAX_CONTEXT_FILE_BYTES:
-        raise SosmcError(f"{where} is larger than {MAX_CONTEXT_FILE_BYTES} bytes: not a context file")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise SosmcError(f"{where} is not UTF-8 text (a context file is the JSON of Context.to_json)") from None
-    try:
-        ctx = Context.from_json(text)
-    except (SosmcError, TypeError, RecursionError) as exc:
-        why = " ".join(str(exc).split()) if not isinstance(exc, RecursionError) else "JSON nested too deeply"
-        raise SosmcError(f"{where}: {why}") from None
+    ctx = read_context_file(p)
     name = p.stem
     if not name or any(c.isspace() for c in name):
         raise SosmcError(f"{where}: the scenario is named after the file's stem {name!r}, which must not be empty "

@@ -30,8 +30,10 @@ import difflib
 import hashlib
 import json
 import math
+import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -883,6 +885,46 @@ def _numbers(name: str, value: Any, n: int, unit: str) -> tuple[float, ...]:
     return tuple(_check_float(f"{name}[{j}]", v, unit, "nonneg") for j, v in enumerate(value))
 
 
+#: Largest context file :func:`read_context_file` reads [bytes] (a context's JSON is about 2 kB).
+MAX_CONTEXT_FILE_BYTES = 1_000_000
+
+
+def read_context_file(path: str | os.PathLike[str]) -> Context:
+    """The :class:`Context` in a JSON file (the ``--context FILE.json`` of every command).
+
+    The file is the user's: it is parsed as JSON only (:meth:`Context.from_json`: every feature of its path
+    kind and ``context_version``, nothing else), never executed or unpickled, and read up to
+    :data:`MAX_CONTEXT_FILE_BYTES` bytes.
+
+    Raises
+    ------
+    SosmcError
+        One line naming the file and the problem: missing, not a regular file, unreadable, too large, not
+        UTF-8, not JSON, or not a valid context (the feature, the value and the valid range).
+    """
+    p = Path(path)
+    where = f"context file {str(p)!r}"
+    if not p.is_file():
+        raise SosmcError(f"{where}: {'no such file' if not p.exists() else 'not a regular file'}")
+    try:
+        with p.open("rb") as fh:
+            data = fh.read(MAX_CONTEXT_FILE_BYTES + 1)
+    except OSError as exc:
+        raise SosmcError(f"{where}: cannot read it ({exc.strerror or type(exc).__name__})") from None
+    if len(data) > MAX_CONTEXT_FILE_BYTES:
+        raise SosmcError(f"{where} is larger than {MAX_CONTEXT_FILE_BYTES} bytes: not a context file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SosmcError(f"{where} is not UTF-8 text (a context file is the JSON of Context.to_json)") from None
+    try:
+        return Context.from_json(text)
+    except (SosmcError, TypeError) as exc:
+        raise SosmcError(f"{where}: {' '.join(str(exc).split())}") from None
+    except RecursionError:
+        raise SosmcError(f"{where}: JSON nested too deeply") from None
+
+
 def _path_text(path: PathSpec | CustomPath) -> str:
     if isinstance(path, CustomPath):
         return f"path.kind='custom' ({type(path.path).__name__}, period {path.period} s)"
@@ -1465,6 +1507,7 @@ __all__ = [
     "DERIVED_FEATURES",
     "DERIVED_RTOL",
     "FEATURES",
+    "MAX_CONTEXT_FILE_BYTES",
     "PATH_KINDS",
     "R_MIN",
     "Choice",
@@ -1485,4 +1528,5 @@ __all__ = [
     "feature_info",
     "feature_names",
     "path_spec",
+    "read_context_file",
 ]

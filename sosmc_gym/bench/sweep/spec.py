@@ -16,13 +16,18 @@ from __future__ import annotations
 import itertools
 import json
 import math
-import os
 from dataclasses import dataclass, field, fields
-from pathlib import Path
 from typing import Any
 
 from ...errors import SosmcError
-from ...sim.context import DERIVED_FEATURES, PATH_KINDS, Context, feature_names
+from ...sim.context import (
+    DERIVED_FEATURES,
+    MAX_CONTEXT_FILE_BYTES,
+    PATH_KINDS,
+    Context,
+    feature_names,
+    read_context_file,
+)
 
 #: Algorithms of ``sosmc_gym.baselines.train`` (kept in sync with ``sosmc_gym.baselines.hyperparams.ALGOS``).
 ALGOS = ("ppo", "sac", "td3")
@@ -65,44 +70,7 @@ def parse_grid_axis(text: str) -> tuple[str, tuple[Any, ...]]:
 
 
 #: Largest context file :func:`read_context_file` reads [bytes] (a context's JSON is about 2 kB).
-MAX_CONTEXT_FILE = 1 << 20
-
-
-def read_context_file(path: str | os.PathLike[str]) -> Context:
-    """The :class:`~sosmc_gym.sim.context.Context` in a JSON file (the ``--context FILE.json`` of
-    ``sosmc-gym reproduce``, ``sweep`` and ``train``).
-
-    The file is the user's: it is parsed as JSON only (``Context.from_json``: every feature of its path kind
-    and ``context_version``, nothing else), never executed or unpickled, and read up to
-    :data:`MAX_CONTEXT_FILE` bytes.
-
-    Raises
-    ------
-    SosmcError
-        One line naming the file and the problem: missing, not a regular file, unreadable, too large, not
-        UTF-8, not JSON, or not a valid context (the feature, the value and the valid range).
-    """
-    p = Path(path)
-    where = f"context file {str(p)!r}"
-    if not p.is_file():
-        raise SosmcError(f"{where}: {'no such file' if not p.exists() else 'not a regular file'}")
-    try:
-        with p.open("rb") as fh:
-            data = fh.read(MAX_CONTEXT_FILE + 1)
-    except OSError as exc:
-        raise SosmcError(f"{where}: cannot read it ({exc.strerror or type(exc).__name__})") from None
-    if len(data) > MAX_CONTEXT_FILE:
-        raise SosmcError(f"{where} is larger than {MAX_CONTEXT_FILE} bytes: not a context file")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise SosmcError(f"{where} is not UTF-8 text (a context file is the JSON of Context.to_json)") from None
-    try:
-        return Context.from_json(text)
-    except (SosmcError, TypeError) as exc:
-        raise SosmcError(f"{where}: {' '.join(str(exc).split())}") from None
-    except RecursionError:
-        raise SosmcError(f"{where}: JSON nested too deeply") from None
+MAX_CONTEXT_FILE = MAX_CONTEXT_FILE_BYTES  # the one context-file reader is sim.context.read_context_file
 
 
 def _context_names() -> frozenset[str]:
