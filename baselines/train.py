@@ -712,11 +712,13 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
         # "randomize"), so that the metadata round-trips to the context it came from
         "train_env": {"id": "RTRobot-v0", **hp["env"], "context": (context or Context()).to_dict()},
         # what this agent trained and was selected on, in the leaderboard's terms (suite 2.0 names or free text):
-        # the best checkpoint is chosen on the suite-1.0 scenarios (eval_scenarios), never on a suite-2.0 test set
+        # the best checkpoint is chosen on eval_scenarios (the nominal task, or suite 1.0 with --randomize, and
+        # the context file), never on a suite-2.0 test set
         "exposure": {
             "trained_on": ["context file"] if context is not None else (
                 ["suite 1.0 randomization"] if args.randomize else ["nominal"]),
-            "selected_on": ["suite 1.0"] + (["context file"] if context is not None else []),
+            "selected_on": (["suite 1.0"] if args.randomize else ["nominal"])
+            + (["context file"] if context is not None else []),
         },
         "eval_env": {"id": "RTRobot-v0", "kwargs": {}},
         "versions": versions(),

@@ -65,7 +65,7 @@ def test_tiny_training_saves_loads_and_evaluates(tmp_path, algo):
     assert meta["versions"]["stable_baselines3"]
     assert "--algo " + algo in meta["command"]
     assert Context.from_dict(meta["train_env"]["context"]) == Context()  # the task trained on, as a Context
-    assert meta["exposure"] == {"trained_on": ["nominal"], "selected_on": ["suite 1.0"]}  # the leaderboard reads it
+    assert meta["exposure"] == {"trained_on": ["nominal"], "selected_on": ["nominal"]}  # the leaderboard reads it
     nominal = meta["evaluation"]["nominal"]
     assert nominal["sosmc_g100"]["rms_r"] == pytest.approx(4.0826e-5, rel=1e-3)
 
