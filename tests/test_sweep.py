@@ -221,6 +221,7 @@ def _kill_first_running_trial(root: Path, chunks: int, stop: threading.Event, ki
         time.sleep(0.02)
 
 
+@pytest.mark.slow  # 60 to 90 s (Ray Tune trains 3 trials); a worker dying in the pool: test_reliability.py
 def test_tiny_sweep_survives_a_killed_worker(ray_runtime, tmp_path):
     """A tiny sweep end to end on Ray Tune, with one trial's worker process killed mid-trial."""
     from sosmc_gym.bench.sweep import run_sweep
