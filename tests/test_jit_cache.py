@@ -64,12 +64,14 @@ def test_without_the_lock_the_race_loses_an_entry(tmp_path, monkeypatch):
     assert got != {"sig_float32": "code for float32", "sig_float64": "code for float64"}
 
 
-_LAYER_PROBE = (
-    "import numpy as np, numba\n"
-    "from sosmc_gym.envs.vector_env import RTRobotVectorEnv\n"
-    "env = RTRobotVectorEnv(num_envs=4, num_threads=2)\n"
-    "env.reset(seed=0)\n"
-    "env.step(np.zeros((4, 2)))\n"
+_LAYER_PROBE = (  # a parallel kernel of its own (not cached): the layer importing sosmc_gym chose
+    "import numba, numpy as np\n"
+    "import sosmc_gym\n"
+    "@numba.njit(parallel=True)\n"
+    "def f(a):\n"
+    "    for i in numba.prange(a.shape[0]):\n"
+    "        a[i] += 1.0\n"
+    "f(np.zeros(64))\n"
     "print(numba.threading_layer())\n"
 )
 
