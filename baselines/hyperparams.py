@@ -5,16 +5,17 @@ or ``"direct"`` (the agent commands ``u`` itself, observation scaled by
 :class:`sosmc_gym.envs.wrappers.ScaledObservation`). Each entry has
 
 - ``n_envs``: parallel environments (on-policy algorithms use several);
-- ``env``: RTRobotEnv keyword arguments used *for training only* (reward shaping);
-- ``reward`` (optional): ``"log"`` for the log tracking reward (:class:`sosmc_gym.baselines.train.RewardShaping`);
-- ``divergence_penalty`` (optional): on divergence, charge the worst per-step cost for every
-  remaining step (:class:`sosmc_gym.baselines.train.DivergencePenalty`), so that diverging early never pays;
+- ``env``: RTRobotEnv keyword arguments used *for training only*: the reward options of the package
+  (``reward``, ``reward_length_scale``, ``reward_clip``, ``divergence_penalty``; :class:`sosmc_gym.RTRobotEnv`,
+  Rewards), given explicitly so that the shipped agents' training task stays the one they were trained on
+  whatever the env's defaults;
 - ``model``: keyword arguments of the SB3 algorithm's constructor; ``policy_kwargs`` holds
   ``net_arch`` (an MLP) and, where relevant, ``log_std_init``; activation names are strings
   resolved to ``torch.nn`` classes at build time (no torch import here).
 
-The reward is the env's ``-(e_r^2 + e_phi^2) / l^2`` with ``l = 1e-4 m`` (SOSMC gamma=100 scores
-about -0.5 per step) and the start-up transient clipped at ``reward_clip`` per step.
+The residual agents train on the quadratic reward ``-(e_r^2 + e_phi^2) / l^2`` with ``l = 1e-4 m`` (SOSMC
+gamma=100 scores about -0.5 per step) and the start-up transient clipped at ``reward_clip`` per step; the
+direct agents on the log reward with the divergence penalty (:data:`TRAIN_ENV_DIRECT`).
 """
 
 from __future__ import annotations
@@ -26,13 +27,20 @@ from typing import Any
 from sosmc_gym.argtypes import float_range, int_range
 from sosmc_gym.errors import SosmcError
 
-#: RTRobotEnv settings for training (the evaluation always uses the plain benchmark env).
-TRAIN_ENV: dict[str, Any] = {"reward_length_scale": 1e-4, "reward_clip": 20.0}
+#: RTRobotEnv settings for training the residual agents (the evaluation always uses the plain benchmark env):
+#: the quadratic reward clipped at 20 per step, no divergence penalty.
+TRAIN_ENV: dict[str, Any] = {"reward": "quadratic", "reward_length_scale": 1e-4, "reward_clip": 20.0,
+                             "divergence_penalty": False}  # fmt: skip
 #: A direct agent starts far from the path (errors of cm within a few samples before it learns
 #: anything), where a clipped quadratic reward is flat; it trains on the log reward
-#: ``-log(1 + (e_r^2 + e_phi^2) / l^2)`` (``"reward": "log"``, l = 0.1 mm, no clip): about -0.7 at
-#: 0.1 mm, -9 at 1 cm, -16 at the divergence threshold, informative on every scale.
-TRAIN_ENV_DIRECT: dict[str, Any] = {"reward_length_scale": 1e-4}
+#: ``-log(1 + (e_r^2 + e_phi^2) / l^2)`` (l = 0.1 mm): about -0.7 at 0.1 mm, -9 at 1 cm, -16 at the
+#: divergence threshold, informative on every scale, and on divergence pays 16 for every remaining step.
+#: These are the settings the shipped direct agents trained with (then a wrapper of the training script):
+#: the log cost uncapped -- ``reward_clip = 20`` never binds, since each error enters capped at 1 m and
+#: ``log(1 + 2 / l^2) = 19.1`` -- and a charge of 16 per remaining step (the env's default would be the cap,
+#: ``log(1 + (0.25 m / l)^2) = 15.65``).
+TRAIN_ENV_DIRECT: dict[str, Any] = {"reward": "log", "reward_length_scale": 1e-4, "reward_clip": 20.0,
+                                    "divergence_penalty": 16.0}  # fmt: skip
 
 HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("ppo", "residual"): {
@@ -54,8 +62,6 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("ppo", "direct"): {
         "n_envs": 8,
         "env": TRAIN_ENV_DIRECT,
-        "reward": "log",
-        "divergence_penalty": True,
         "model": {
             "n_steps": 400,
             "batch_size": 400,
@@ -90,8 +96,6 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("sac", "direct"): {
         "n_envs": 1,
         "env": TRAIN_ENV_DIRECT,
-        "reward": "log",
-        "divergence_penalty": True,
         "model": {
             "learning_rate": 3e-4,
             "buffer_size": 200_000,
@@ -124,8 +128,6 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("td3", "direct"): {
         "n_envs": 1,
         "env": TRAIN_ENV_DIRECT,
-        "reward": "log",
-        "divergence_penalty": True,
         "model": {
             "learning_rate": 1e-3,
             "buffer_size": 200_000,

@@ -112,56 +112,12 @@ def wrappers_spec(residual: str, scale: tuple[float, float], gamma: float) -> di
     return {"residual": {"base": residual, "base_kwargs": kw, "scale": [float(scale[0]), float(scale[1])]}}
 
 
-class DivergencePenalty:
-    """Training-only reward fix for early termination: on divergence, charge the clipped worst
-    per-step cost for every remaining step, so that diverging early never pays off.
+def make_env_fn(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize: bool, seed: int) -> Any:
+    """A thunk building one training env (picklable for SubprocVecEnv).
 
-    (With a negative per-step reward and termination at divergence, an agent could otherwise
-    raise its return by diverging quickly.) Built lazily as a ``gymnasium.Wrapper`` subclass.
+    ``env_kwargs`` holds the training reward among the RTRobotEnv arguments (``reward``, ``reward_clip``,
+    ``divergence_penalty``, ...: the env computes it, :class:`sosmc_gym.RTRobotEnv`, Rewards).
     """
-
-    def __new__(cls, env: Any, per_step: float) -> Any:
-        import gymnasium as gym
-
-        class _Penalty(gym.Wrapper):
-            def step(self, action: Any) -> Any:
-                obs, reward, terminated, truncated, info = self.env.step(action)
-                if terminated:
-                    rt = self.env.unwrapped
-                    remaining = max(0, rt.n_steps - int(info.get("k", rt.n_steps)))
-                    reward = float(reward) - per_step * remaining
-                    info = {**info, "reward/divergence_penalty": -per_step * remaining}
-                return obs, reward, terminated, truncated, info
-
-        return _Penalty(env)
-
-
-#: Worst per-step cost of the log reward: at the divergence threshold, log(1 + (0.25 m / 0.1 mm)^2) = 15.6.
-LOG_REWARD_WORST = 16.0
-
-
-class RewardShaping:
-    """Training-only log tracking reward ``-log(1 + (e_r^2 + e_phi^2) / l^2)`` from the env's
-    unclipped ``info["reward/tracking_r"]``, ``info["reward/tracking_phi"]`` (already over ``l^2``).
-    Built lazily as a ``gymnasium.Wrapper`` subclass."""
-
-    def __new__(cls, env: Any) -> Any:
-        import gymnasium as gym
-
-        class _LogReward(gym.Wrapper):
-            def step(self, action: Any) -> Any:
-                obs, reward, terminated, truncated, info = self.env.step(action)
-                if "reward/tracking_r" in info:
-                    c = -(info["reward/tracking_r"] + info["reward/tracking_phi"])
-                    reward = -math.log1p(c) + info["reward/control"]
-                return obs, reward, terminated, truncated, info
-
-        return _LogReward(env)
-
-
-def make_env_fn(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize: bool, seed: int,
-                divergence_penalty: bool = False, reward: str = "env") -> Any:
-    """A thunk building one training env (picklable for SubprocVecEnv)."""
 
     def _thunk() -> Any:
         from sosmc_gym.envs.env import RTRobotEnv
@@ -177,42 +133,10 @@ def make_env_fn(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize:
             if wrappers.get("residual") is None:
                 ranges["alpha"] = None
             env = DomainRandomization(env, **ranges)
-        if reward == "log":
-            env = RewardShaping(env)
-        if divergence_penalty:
-            per_step = LOG_REWARD_WORST if reward == "log" else float(kw.get("reward_clip") or 100.0)
-            env = DivergencePenalty(env, per_step=per_step)
         env.reset(seed=seed)
         return env
 
     return _thunk
-
-
-def training_reward(reward: str = "env", divergence_penalty: bool = False, reward_clip: float | None = None) -> Any:
-    """The batched form of :class:`RewardShaping` and :class:`DivergencePenalty` for the SB3 adapter, or None.
-
-    Returns ``reward_fn(venv, reward, terminated, truncated, info)``
-    (:func:`sosmc_gym.envs.sb3_vec.sb3_vec_env`): the log tracking reward from the step's reward terms
-    (``reward="log"``), minus, on divergence, the worst per-step cost for every remaining step of the
-    row's horizon. None when the env's reward is used as it is.
-    """
-    if reward == "env" and not divergence_penalty:
-        return None
-    per_step = LOG_REWARD_WORST if reward == "log" else float(reward_clip or 100.0)
-
-    def reward_fn(venv: Any, r: np.ndarray, terminated: np.ndarray, truncated: np.ndarray, info: Any) -> np.ndarray:
-        del truncated
-        if reward == "log":
-            c = -(info["reward/tracking_r"] + info["reward/tracking_phi"])
-            r = -np.log1p(c) + info["reward/control"]
-        if divergence_penalty and terminated.any():
-            r = np.array(r, dtype=np.float64)
-            k = info["final_info"]["k"] if "final_info" in info else info["k"]
-            n_steps = np.array([ctx.n_steps for ctx in venv.contexts])  # the trainer keeps each row's horizon
-            r[terminated] -= per_step * np.maximum(0, n_steps - k)[terminated]
-        return r
-
-    return reward_fn
 
 
 def native_train_env(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize: bool, n_envs: int,
@@ -673,15 +597,10 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
     if vec == "native":
         from sosmc_gym.envs.sb3_vec import sb3_vec_env
 
-        reward_fn = training_reward(hp.get("reward", "env"), bool(hp.get("divergence_penalty", False)),
-                                    env_kwargs.get("reward_clip"))  # fmt: skip
         # the adapter reports the episodes (of the training reward) itself, as VecMonitor does
-        venv = sb3_vec_env(native_train_env(wrappers, env_kwargs, args.randomize, n_envs, variants), seed=args.seed,
-                           reward_fn=reward_fn)  # fmt: skip
+        venv = sb3_vec_env(native_train_env(wrappers, env_kwargs, args.randomize, n_envs, variants), seed=args.seed)
     else:
-        fns = [make_env_fn(wrappers, {**env_kwargs, **variants[i]}, args.randomize, args.seed * 1000 + i,
-                           divergence_penalty=bool(hp.get("divergence_penalty", False)),
-                           reward=hp.get("reward", "env"))
+        fns = [make_env_fn(wrappers, {**env_kwargs, **variants[i]}, args.randomize, args.seed * 1000 + i)
                for i in range(n_envs)]
         venv = VecMonitor(SubprocVecEnv(fns) if vec == "subproc" and n_envs > 1 else DummyVecEnv(fns))
         venv.seed(args.seed)
@@ -736,6 +655,13 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
                     policy_kwargs=pk, verbose=0, **model_kw)
         remaining = args.timesteps
         reset = True
+    unit = timesteps_per_collection(args.algo, n_envs, model_kw)
+    rounded = -(-remaining // unit) * unit  # SB3 collects whole rollouts (PPO) or whole vector steps
+    if rounded != remaining:
+        print(f"--timesteps {args.timesteps}: {args.algo} collects {unit} steps at a time "
+              f"({collection_text(args.algo, n_envs, model_kw)}), so it trains {rounded} steps"
+              + ("" if reset else f" more (from {int(model.num_timesteps)})"), flush=True)  # fmt: skip
+    start = 0 if reset else int(model.num_timesteps)
     callbacks = build_callbacks(args, out, metadata)
     t0 = time.time()
     model.learn(total_timesteps=remaining, callback=callbacks, progress_bar=not args.no_progress,
@@ -744,7 +670,7 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
     venv.close()
     metadata["timesteps"] = int(model.num_timesteps)
     metadata["wall_time_s"] = wall
-    metadata["throughput_steps_per_s"] = remaining / wall if wall > 0 else None
+    metadata["throughput_steps_per_s"] = (metadata["timesteps"] - start) / wall if wall > 0 else None
     metadata["eval_history"] = callbacks[1].history
     model.save(str(out / "final.zip"))
     (out / "final.json").write_text(json.dumps(_clean(metadata), indent=2))
@@ -766,6 +692,25 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
         atomic_write(json_path, json.dumps(best, indent=2))
         print(f"saved {zip_path} and {json_path}")
     return 0
+
+
+def timesteps_per_collection(algo: str, n_envs: int, model_kw: dict[str, Any]) -> int:
+    """The environment steps SB3 collects between two checks of ``total_timesteps``: ``--timesteps`` rounds up to it.
+
+    PPO collects whole rollouts of ``n_envs * n_steps`` steps; SAC and TD3 ``train_freq`` vector steps
+    (``n_envs * train_freq``; an episode-based ``train_freq`` counts as 1 here).
+    """
+    if algo == "ppo":
+        return int(n_envs) * int(model_kw.get("n_steps", 2048))
+    freq = model_kw.get("train_freq", 1)
+    return int(n_envs) * (int(freq) if isinstance(freq, int) else 1)
+
+
+def collection_text(algo: str, n_envs: int, model_kw: dict[str, Any]) -> str:
+    """``"rollouts of 64 envs x 50 steps"`` or ``"1 env x train_freq 1"``: the unit of :func:`timesteps_per_collection`."""
+    if algo == "ppo":
+        return f"rollouts of {n_envs} envs x n_steps {int(model_kw.get('n_steps', 2048))}"
+    return f"{n_envs} envs x train_freq {model_kw.get('train_freq', 1)}"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -33,14 +33,25 @@ def _register(env_id: str, **kwargs: object) -> None:
 
 
 # --- The benchmark family -------------------------------------------------
+# Every id: the default reward (RTRobotEnv, Rewards): the log tracking reward -log(1 + c), capped at its value at
+# the divergence threshold, with divergence charged that cap for every remaining step (reward="quadratic",
+# divergence_penalty=False give the former reward); the benchmark metric is the RMS, not the reward.
+# max_episode_steps: the default horizon (2 revolutions of the nominal circle, 400 samples). The env truncates
+# itself at its horizon, so gym.make's TimeLimit ends the same step; for a longer horizon pass
+# max_episode_steps=n_steps (or -1) to gym.make / gym.make_vec (the vector entry points refuse a shorter limit).
+# reward_threshold stays None: "solved" means an RMS goal (the leaderboard's rho < 1 against SOSMC gamma = 100),
+# and a return threshold would stand for it only loosely (the return mixes both errors through a log, and
+# depends on reward_length_scale and the reward option).
+_HORIZON = Context().n_steps  # 400
 _VEC = "sosmc_gym.envs.vector_env:make_vector_env"  # native batched env for gym.make_vec (RTRobotVectorEnv)
-# The environment truncates at its own horizon (two revolutions by default), so no TimeLimit.
 _ENV = "sosmc_gym.envs.env:RTRobotEnv"
-_register("RTRobot-v0", entry_point=_ENV, vector_entry_point=_VEC)  # robot with motors
-_register("RTRobotRigid-v0", entry_point=_ENV, vector_entry_point=_VEC, kwargs={"rigid": True})
+_register("RTRobot-v0", entry_point=_ENV, vector_entry_point=_VEC, max_episode_steps=_HORIZON)  # robot with motors
+_register("RTRobotRigid-v0", entry_point=_ENV, vector_entry_point=_VEC, max_episode_steps=_HORIZON,
+          kwargs={"rigid": True})  # no motor dynamics (f = u)
 # SOSMC gamma=100 in the loop, the agent adds a bounded residual
 _register("RTRobotResidual-v0", entry_point="sosmc_gym.envs.wrappers:make_residual_env",
-          vector_entry_point="sosmc_gym.envs.residual_vec:make_residual_vector_env")  # batched residual env
+          vector_entry_point="sosmc_gym.envs.residual_vec:make_residual_vector_env",  # batched residual env
+          max_episode_steps=_HORIZON)
 
 __all__ = [
     "AdaptiveSOSMC",

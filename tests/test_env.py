@@ -87,13 +87,13 @@ def test_truncates_after_two_revolutions_and_reports_the_metric():
 
 
 def test_reward_is_sum_of_terms_and_tracks_the_metric():
-    env = sg.RTRobotEnv(control_cost_weight=0.3, reward_clip=50.0)
+    env = sg.RTRobotEnv(control_cost_weight=0.3, reward_clip=50.0, reward="quadratic")  # (the log one: test_reward)
     obs, _ = env.reset()
     ctrl = sg.Kelly()
     total = 0.0
     for _ in range(30):
         obs, reward, _, _, info = env.step(ctrl.act(obs))
-        assert reward == pytest.approx(info["reward/tracking"] + info["reward/control"])
+        assert reward == pytest.approx(info["reward/tracking"] + info["reward/control"] + info["reward/divergence"])
         raw = info["reward/tracking_r"] + info["reward/tracking_phi"]
         assert info["reward/tracking"] == pytest.approx(max(raw, -50.0))
         e = info["qbar"]

@@ -233,18 +233,53 @@ def test_tiny_domain_randomized_training(tmp_path):
     assert meta["randomize"]["ranges"]["alpha"] == [0.4, 2.2]
 
 
-def test_divergence_penalty_charges_the_remaining_steps():
-    env = bt.DivergencePenalty(RTRobotEnv(reward_clip=20.0), per_step=20.0)
+def _old_direct_training_reward(info: dict, n_steps: int, terminated: bool) -> float:
+    """The training reward of the shipped direct agents as the training script's wrappers computed it (before the
+    reward became an env option): ``-log1p(c) + control``, minus 16 per remaining step on divergence."""
+    import math
+
+    r = -math.log1p(-(info["reward/tracking_r"] + info["reward/tracking_phi"])) + info["reward/control"]
+    if terminated:
+        r = r - 16.0 * max(0, n_steps - int(info["k"]))
+    return r
+
+
+def test_direct_training_envs_reproduce_the_recorded_training_reward():
+    """The table's direct entries pass their reward settings explicitly: the scalar (``--vec dummy``) and native
+    training envs give the reward the shipped direct agents trained on, the divergence step included."""
+    from sosmc_gym.baselines.hyperparams import TRAIN_ENV_DIRECT
+
+    for algo in ("ppo", "sac", "td3"):
+        assert get_hyperparams(algo, "direct")["env"] == TRAIN_ENV_DIRECT
+        assert "reward" not in get_hyperparams(algo, "direct")  # the options live in the env kwargs now
+    wrappers = bt.wrappers_spec("none", (10.0, 20.0), 100.0)
+    env = bt.make_env_fn(wrappers, dict(TRAIN_ENV_DIRECT), False, 0)()
+    venv = bt.native_train_env(wrappers, dict(TRAIN_ENV_DIRECT), False, 2, [{}, {}])
+    venv.reset(seed=0)
     env.reset(seed=0)
-    k = 0
-    while True:
-        _, reward, terminated, truncated, info = env.step(np.array([1.0, 1.0], dtype=np.float32))
-        k += 1
-        if terminated or truncated:
+    a = np.array([[1.0, 1.0], [0.0, 0.0]], dtype=np.float32)  # row 0 diverges
+    for _ in range(60):
+        _, r, te, _, info = venv.step(a)
+        _, rr, tte, _, ii = env.step(a[0])
+        assert r[0] == rr
+        assert rr == _old_direct_training_reward(ii, 400, tte)
+        if tte:
             break
-    assert terminated  # full force and torque throw the robot off the path
-    assert info["reward/divergence_penalty"] == pytest.approx(-20.0 * (400 - k))
-    assert reward == pytest.approx(info["reward/tracking"] + info["reward/control"] - 20.0 * (400 - k))
+    assert tte
+    assert ii["reward/divergence"] == -16.0 * (400 - ii["k"])
+
+
+def test_residual_training_envs_keep_the_quadratic_clipped_reward():
+    from sosmc_gym.baselines.hyperparams import TRAIN_ENV
+
+    for algo in ("ppo", "sac", "td3"):
+        assert get_hyperparams(algo, "residual")["env"] == TRAIN_ENV
+    env = bt.make_env_fn(bt.wrappers_spec("sosmc", (10.0, 20.0), 100.0), dict(TRAIN_ENV), False, 0)()
+    env.reset(seed=0)
+    for _ in range(30):
+        _, r, _, _, info = env.step(np.array([0.5, -0.5], dtype=np.float32))
+        assert r == -min(-(info["reward/tracking_r"] + info["reward/tracking_phi"]), 20.0)
+        assert info["reward/divergence"] == 0.0
 
 
 @pytest.mark.slow
@@ -301,26 +336,18 @@ def test_native_randomized_rows_equal_the_domain_randomization_envs():
     assert all(c is not f for c, f in zip(venv.contexts, first, strict=True))  # a new draw at the autoreset
 
 
-def test_training_reward_is_the_batched_log_reward_and_divergence_penalty():
-    from sosmc_gym.envs.vector_env import RTRobotVectorEnv
-
-    fn = bt.training_reward("log", divergence_penalty=True)
-    assert bt.training_reward("env", False) is None
-    venv = RTRobotVectorEnv(2, reward_length_scale=1e-4, autoreset_mode="SameStep")
-    ref = [bt.DivergencePenalty(bt.RewardShaping(RTRobotEnv(reward_length_scale=1e-4)), bt.LOG_REWARD_WORST)
-           for _ in range(2)]  # fmt: skip
-    venv.reset(seed=0)
-    for e in ref:
-        e.reset(seed=0)
-    a = np.array([[0.0, 0.0], [1.0, 1.0]], dtype=np.float32)  # row 1 diverges
-    for _ in range(60):
-        _, r, te, tr, info = venv.step(a)
-        got = fn(venv, r, te, tr, info)
-        want = [e.step(a[i])[1] for i, e in enumerate(ref)]
-        np.testing.assert_allclose(got, want, rtol=1e-12)
-        if te[1]:
-            break
-    assert te[1]
+def test_timesteps_round_up_to_whole_rollouts_with_a_notice(tmp_path, capsys):
+    """``--timesteps 200`` with rollouts of 2 envs x 64 steps trains 256 steps and says so in one line."""
+    _train(tmp_path / "a", "--algo", "ppo", "--timesteps", "200", "--eval-freq", "100000", *TINY["ppo"])
+    notice = [line for line in capsys.readouterr().out.splitlines() if line.startswith("--timesteps")]
+    assert notice == ["--timesteps 200: ppo collects 128 steps at a time (rollouts of 2 envs x n_steps 64), "
+                      "so it trains 256 steps"]  # fmt: skip
+    meta = json.loads((tmp_path / "a" / "run" / "final.json").read_text())
+    assert (meta["timesteps"], meta["requested_timesteps"]) == (256, 200)
+    _train(tmp_path / "b", "--algo", "ppo", "--timesteps", "128", "--eval-freq", "100000", *TINY["ppo"])
+    assert "--timesteps" not in capsys.readouterr().out  # a whole number of rollouts: no notice
+    assert json.loads((tmp_path / "b" / "run" / "final.json").read_text())["timesteps"] == 128
+    assert bt.timesteps_per_collection("sac", 1, {"train_freq": 1}) == 1  # off-policy: exact with one env
 
 
 def test_training_process_uses_numbas_workqueue_layer():

@@ -18,9 +18,11 @@ from ..sim.kernel import (
     C_ATOL,
     C_CONTROL_COST_WEIGHT,
     C_DELAY,
+    C_DIVERGENCE_COST,
     C_INV_L2,
     C_QUANT,
     C_REWARD_CLIP,
+    C_REWARD_LOG,
     C_RTOL,
     C_TS,
     C_U_MAX,
@@ -46,6 +48,7 @@ from ..sim.kernel import (
     OBS_BOUND,
     OBS_NAMES,
     OBS_UNITS,
+    REWARDS,
     V_F,
     V_Q_D,
     V_QBAR,
@@ -53,6 +56,7 @@ from ..sim.kernel import (
     measure_into,
     observe_into,
     step_single,
+    worst_tracking_cost,
 )
 from ..sim.metrics import (
     STATUS_OK,
@@ -126,14 +130,31 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Rewards
 
     With the metric's true errors at the new sample, ``e_r = r_d - r`` and
-    ``e_phi = r_d (phi_d - phi)`` [m], and length scale ``l = reward_length_scale``:
+    ``e_phi = r_d (phi_d - phi)`` [m] (each capped at 1 m), length scale ``l = reward_length_scale``
+    and the quadratic cost ``c = (e_r^2 + e_phi^2) / l^2``:
 
-    ``reward = -min((e_r^2 + e_phi^2) / l^2, reward_clip) - control_cost_weight * |a|^2``
+    ``reward = -tracking - control_cost_weight * |a|^2 - divergence``
 
-    so a higher return means a lower RMS. The terms are in ``info["reward/tracking_r"]``,
-    ``info["reward/tracking_phi"]`` (before clipping is applied to their sum, both scaled by
-    ``l^-2``), ``info["reward/tracking"]`` (clipped sum) and ``info["reward/control"]``;
-    ``reward == info["reward/tracking"] + info["reward/control"]``. The reward is 0 at best.
+    - ``reward="log"`` (the default): ``tracking = min(log(1 + c), cap)``, by default capped at the worst
+      value ``W = log(1 + (0.25 m / l)^2)`` (15.65 at ``l = 0.1 mm``: one error at the divergence
+      threshold), so ``0 <= tracking <= W``; about -0.69 at an error of 0.1 mm, -9.2 at
+      1 cm: informative far from the path as well as near it.
+    - ``reward="quadratic"``: ``tracking = min(c, cap)``, not capped by default (the reward of v0 before
+      the log default, bit for bit with ``divergence_penalty=False``).
+    - ``cap`` is ``reward_clip`` when given (for the log reward in its units: a cap of 20 or more never binds
+      at ``l = 0.1 mm``, where ``log(1 + c) <= log(1 + 2 / l^2) = 19.1``).
+    - ``divergence`` is 0 except on the step that diverges (sample ``k``): there it charges the worst
+      per-step cost for every remaining step of the horizon, ``divergence = D (n_steps - k)``, so that an
+      early divergence never raises the return. ``divergence_penalty=True`` (default) takes ``D`` = the
+      cap (``W`` by default for the log reward; ``(0.25 m / l)^2`` for the uncapped quadratic one), a
+      number sets ``D`` itself, ``False`` turns the penalty off.
+
+    A higher return means a lower RMS, but the benchmark metric is the RMS (``info["rms_r"]``,
+    ``info["rms_phi"]``), never the reward. The terms are in ``info["reward/tracking_r"]``,
+    ``info["reward/tracking_phi"]`` (``-c_r``, ``-c_phi``: the quadratic costs of each error, before any
+    cap, whatever ``reward``), ``info["reward/tracking"]`` (``-tracking``), ``info["reward/control"]`` and
+    ``info["reward/divergence"]``; ``reward == info["reward/tracking"] + info["reward/control"] +
+    info["reward/divergence"]``. The reward is 0 at best.
 
     ## Starting State
 
@@ -145,7 +166,10 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
     - Termination: divergence (SPEC section 5): a non-finite state, ``|r_d - r| > 0.25 m`` or
       ``|phi_d - phi| > 1 rad``. Then ``info["diverged"] = True`` and the observation is finite.
     - Truncation: after ``n_revolutions`` revolutions of the path (400 steps by default).
-      The environment truncates by itself, so ``gym.make`` adds no ``TimeLimit``.
+      The environment truncates by itself; the registered ids also set ``max_episode_steps`` to the
+      default horizon (400), so ``gym.make``'s ``TimeLimit`` ends the same step. For a longer horizon
+      (``n_revolutions``, ``Ts`` or a path's period) pass ``max_episode_steps=n_steps`` (or -1: none) to
+      ``gym.make``, else its ``TimeLimit`` cuts the episode at 400.
 
     ## Arguments
 
@@ -162,10 +186,12 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
     | rtol | float | 5e-05 | - | integrator relative tolerance |
     | atol | float | 1e-08 | SI | integrator absolute tolerance |
     | reward_length_scale | float | 0.0001 | m | length scale of the tracking reward |
-    | reward_clip | float or None | None | - | cap of the per-step tracking cost |
+    | reward_clip | float or None | None | - | cap of the per-step tracking cost (None: ``W`` for the log reward, none for the quadratic) |
     | control_cost_weight | float | 0.0 | - | weight of ``|a|^2`` |
     | render_mode | str or None | None | - | see ``metadata["render_modes"]`` |
     | context | Context or None | None | - | the whole task (a :class:`~sosmc_gym.sim.context.Context`) |
+    | reward | str | "log" | - | tracking reward: ``"log"`` or ``"quadratic"`` (see Rewards) |
+    | divergence_penalty | bool or float | True | - | charge per remaining step on divergence (True: the cap) |
 
     ``context`` holds every physical and task feature (plant, one motor per joint, friction,
     disturbance, sensor, delay, ``u_max``, ``Ts``, initial offset, path, episode length; see
@@ -176,14 +202,17 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
 
     Every step: ``t`` [s], ``k``, ``q_d``, ``qbar`` (true error) [m, rad], ``u`` (applied, after
     the limit) [N, N m], ``f`` (delivered) [N, N m], ``n_rhs_evals``, ``diverged`` and the reward
-    terms. At the episode's end also ``rms_r``, ``rms_phi`` [m] (None if diverged),
+    terms (``reward/tracking_r``, ``reward/tracking_phi``, ``reward/tracking``, ``reward/control``,
+    ``reward/divergence``). At the episode's end also ``rms_r``, ``rms_phi`` [m] (None if diverged),
     ``divergence_time`` [s] and ``reason``. :meth:`result` returns the whole episode as a
     :class:`~sosmc_gym.sim.metrics.TrackingResult` with its time series.
 
     ## Version History
 
     - v0: initial release (the benchmark of SPEC sections 1 to 5); contexts (SPEC section 7) added
-      without changing any default result.
+      without changing any default result. Issue 17: the default reward became the capped log reward with
+      the divergence penalty (``reward="quadratic", divergence_penalty=False`` is the former one), the
+      registrations set ``max_episode_steps``; observations, dynamics and the metric are unchanged.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 100}  # noqa: RUF012
@@ -205,6 +234,8 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         control_cost_weight: float = 0.0,
         render_mode: str | None = None,
         context: Context | None = None,
+        reward: str = "log",
+        divergence_penalty: bool | float = True,
     ) -> None:
         if isinstance(plant, Context):  # RTRobotEnv(ctx): the context given positionally
             if context is not None:
@@ -244,6 +275,9 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         if control_cost_weight < 0:
             raise SosmcError(f"control_cost_weight must be >= 0, got {control_cost_weight!r}")
         self.control_cost_weight = float(control_cost_weight)
+        self.reward, self.divergence_penalty, self.tracking_cap, self.divergence_cost = reward_settings(
+            reward, self.reward_length_scale, self.reward_clip, divergence_penalty
+        )
         if render_mode is not None and not isinstance(render_mode, str):
             raise TypeError(f"render_mode must be None or a str, got {render_mode!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -257,7 +291,6 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         self.obs_names = OBS_NAMES
         self.obs_units = OBS_UNITS
         self._inv_l2 = 1.0 / self.reward_length_scale**2
-        self._reward_clip = math.inf if self.reward_clip is None else self.reward_clip
         # kernel buffers (batch of one), packed so that the compiled step takes few arguments
         # (numba's call overhead grows with their number); _X, _h, ... are views (_bind_views)
         # (layouts: the F_*, I_*, H_* offsets of sosmc_gym.sim.kernel)
@@ -461,7 +494,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
             return self._obs[0].copy(), 0.0, self._status_code != STATUS_OK, self._status_code == STATUS_OK, {}
         if self._has_noise:
             self._draw_noise()
-        st, c_r, c_phi, tracking, control, nev = step_single(
+        st, c_r, c_phi, tracking, control, divergence, nev = step_single(
             a, self._cfg, self._fbuf, self._ibuf, self._P, self._ref_table, self._obs, self._hist
         )
         v = self._fbuf[0, F_VALUES : F_VALUES + N_VALUES].copy()
@@ -488,12 +521,13 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
             "reward/tracking_phi": -c_phi,
             "reward/tracking": -tracking,
             "reward/control": -control,
+            "reward/divergence": -divergence,
         }
         if self._done:
             info.update(self._info_end())
         if self.render_mode == "human":
             self.render()
-        return self._obs[0].copy(), -tracking - control, terminated, truncated, info
+        return self._obs[0].copy(), -tracking - control - divergence, terminated, truncated, info
 
     # -- rendering (sosmc_gym.envs.rendering; optional dependencies) ----------
     def render(self) -> np.ndarray | None:
@@ -540,8 +574,10 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         cfg = np.empty(N_CFG)
         cfg[C_U_MAX : C_U_MAX + 2] = self.u_max
         cfg[C_TS], cfg[C_RTOL], cfg[C_ATOL] = self.Ts, self.rtol, self.atol
-        cfg[C_INV_L2], cfg[C_REWARD_CLIP] = self._inv_l2, self._reward_clip
+        cfg[C_INV_L2], cfg[C_REWARD_CLIP] = self._inv_l2, self.tracking_cap
         cfg[C_CONTROL_COST_WEIGHT] = self.control_cost_weight
+        cfg[C_REWARD_LOG] = 1.0 if self.reward == "log" else 0.0
+        cfg[C_DIVERGENCE_COST] = self.divergence_cost
         cfg[C_QUANT : C_QUANT + 2] = self.quantization
         cfg[C_DELAY] = float(self.delay)
         return cfg
@@ -619,6 +655,52 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
             n_rhs_evals=self._n_rhs_total,
             series=series,
         )
+
+
+def reward_settings(
+    reward: str, reward_length_scale: float, reward_clip: float | None, divergence_penalty: bool | float
+) -> tuple[str, bool | float, float, float]:
+    """Check the reward options of the environments and resolve their caps (:class:`RTRobotEnv`, Rewards).
+
+    Parameters
+    ----------
+    reward : str
+        ``"log"`` or ``"quadratic"``.
+    reward_length_scale : float
+        ``l`` [m] (checked by the caller).
+    reward_clip : float or None
+        The cap of the per-step tracking cost (checked by the caller); None: the default of ``reward``.
+    divergence_penalty : bool or float
+        True: charge the cap per remaining step on divergence; a number > 0: that charge; False: none.
+
+    Returns
+    -------
+    reward, divergence_penalty : str, bool or float
+        As given (a number as a float).
+    tracking_cap : float
+        The cap of the tracking cost (``inf``: none).
+    divergence_cost : float
+        The charge per remaining step on divergence (0: none).
+
+    Raises
+    ------
+    SosmcError, TypeError
+        For an unknown ``reward`` or a ``divergence_penalty`` that is neither a bool nor a number > 0.
+    """
+    if not isinstance(reward, str) or reward not in REWARDS:
+        raise SosmcError(f"Unknown reward {reward!r}. Available: {list(REWARDS)}")
+    worst = worst_tracking_cost(reward, reward_length_scale)
+    if reward_clip is not None:
+        cap = float(reward_clip)
+    else:
+        cap = worst if reward == "log" else math.inf
+    if isinstance(divergence_penalty, (bool, np.bool_)):
+        on = bool(divergence_penalty)
+        cost = (cap if math.isfinite(cap) else worst) if on else 0.0
+        return reward, on, cap, cost
+    check_real("divergence_penalty", divergence_penalty, "1 per step")
+    check_positive("divergence_penalty", divergence_penalty, "1 per step")
+    return reward, float(divergence_penalty), cap, float(divergence_penalty)
 
 
 def make_context(context: Context | None = None, **legacy: Any) -> Context:

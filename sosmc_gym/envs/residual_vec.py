@@ -49,7 +49,15 @@ from ..sim.context import Context, ContextSpace
 from ..sim.kernel import N_OBS
 from ..sim.params import G_THETA_HAT0, THETA_HAT_NOMINAL
 from .checks import check_actions, check_options, check_seed, is_fast_action, short_repr
-from .vector_env import END_INFO_KEYS, RESET_OPTIONS, REWARD_INFO_KEYS, STEP_INFO_KEYS, RTRobotVectorEnv, info_subset
+from .vector_env import (
+    END_INFO_KEYS,
+    RESET_OPTIONS,
+    REWARD_INFO_KEYS,
+    STEP_INFO_KEYS,
+    RTRobotVectorEnv,
+    check_episode_limit,
+    info_subset,
+)
 from .wrappers import (
     DEFAULT_RESIDUAL_SCALE,
     N_RESIDUAL_OBS,
@@ -526,16 +534,13 @@ def _phase_into(out: np.ndarray, t: np.ndarray, omega: np.ndarray, n_steps: np.n
 def make_residual_vector_env(num_envs: int = 1, **kwargs: Any) -> RTRobotResidualVectorEnv:
     """``vector_entry_point`` of ``RTRobotResidual-v0``: ``RTRobotResidualVectorEnv(num_envs, **kwargs)``.
 
-    ``max_episode_steps`` (passed by :func:`gymnasium.make_vec` when a spec defines it) is rejected unless it
-    equals the horizon: the env truncates by itself.
+    ``max_episode_steps`` (passed by :func:`gymnasium.make_vec`: the registration's, 400, unless given) must not
+    be shorter than a row's horizon (:func:`~sosmc_gym.envs.vector_env.check_episode_limit`): the env truncates
+    by itself.
     """
     mes = kwargs.pop("max_episode_steps", None)
     env = RTRobotResidualVectorEnv(num_envs=num_envs, **kwargs)
-    horizons = sorted({ctx.n_steps for ctx in env.contexts})
-    if mes is not None and [int(mes)] != horizons:
-        raise SosmcError(
-            f"max_episode_steps={mes} differs from the env's own horizon n_steps={horizons}; set n_revolutions instead"
-        )
+    check_episode_limit(mes, env.contexts)
     return env
 
 

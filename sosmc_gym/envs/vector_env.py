@@ -18,7 +18,6 @@ noise generator, so a batch is ``num_envs`` scalar envs with those contexts in a
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -53,7 +52,9 @@ from ..sim.kernel import (
     RI_REF_OFF,
     RW_CLIP,
     RW_CONTROL_COST_WEIGHT,
+    RW_DIVERGENCE_COST,
     RW_INV_L2,
+    RW_LOG,
     V_F,
     V_Q_D,
     V_QBAR,
@@ -71,9 +72,11 @@ from .env import RTRobotEnv, initial_state, make_context, reference_table, with_
 #: ``info`` keys present at every step of every row (the scalar env's per-step info).
 STEP_INFO_KEYS = ("t", "k", "q_d", "qbar", "u", "f", "n_rhs_evals", "diverged")
 #: Reward-term keys (absent on reset rows, as in the scalar env's reset info).
-REWARD_INFO_KEYS = ("reward/tracking_r", "reward/tracking_phi", "reward/tracking", "reward/control")
+REWARD_INFO_KEYS = ("reward/tracking_r", "reward/tracking_phi", "reward/tracking", "reward/control",
+                    "reward/divergence")
 #: Settings shared by all rows, taken from a scalar env built with the same arguments.
-_SHARED_ATTRS = ("rtol", "atol", "reward_length_scale", "reward_clip", "control_cost_weight", "obs_names", "obs_units")
+_SHARED_ATTRS = ("rtol", "atol", "reward_length_scale", "reward_clip", "control_cost_weight", "reward",
+                 "divergence_penalty", "tracking_cap", "divergence_cost", "obs_names", "obs_units")
 #: Settings of each row's context; the attribute of that name exists while every row agrees (else it raises).
 ROW_ATTRS = ("trajectory", "Ts", "n_revolutions", "steps_per_revolution", "n_steps", "u_max", "noise_std",
              "quantization", "delay")  # fmt: skip
@@ -106,7 +109,7 @@ class RTRobotVectorEnv(VectorEnv):
     the boolean mask of the rows that have it. Every row: ``t`` [s], ``k``, ``q_d``, ``qbar``
     [m, rad], ``u``, ``f`` [N, N m], ``n_rhs_evals``, ``diverged``; rows that stepped (not
     reset): ``reward/tracking_r``, ``reward/tracking_phi``, ``reward/tracking``,
-    ``reward/control``; rows whose episode ended: ``rms_r``, ``rms_phi`` [m] and
+    ``reward/control``, ``reward/divergence`` (the divergence penalty with the row's own horizon); rows whose episode ended: ``rms_r``, ``rms_phi`` [m] and
     ``divergence_time`` [s] (NaN where the scalar env reports None: diverged, or not
     diverged respectively), ``reason`` (str) and ``episode_n_rhs_evals``. The scalar env's
     time series (:meth:`RTRobotEnv.result`) are not recorded here.
@@ -125,7 +128,8 @@ class RTRobotVectorEnv(VectorEnv):
     (rows of :meth:`PlantParams.as_array` for the array form), and every other keyword of
     :class:`~sosmc_gym.RTRobotEnv`: the older context keywords (``trajectory``, ``n_revolutions``, ``Ts``,
     ``u_max``, ``noise_std``, ``quantization``; not together with ``context``) and ``rtol``, ``atol``,
-    ``reward_length_scale``, ``reward_clip``, ``control_cost_weight``, shared by all rows.
+    ``reward_length_scale``, ``reward_clip``, ``control_cost_weight``, ``reward``, ``divergence_penalty``,
+    shared by all rows.
     ``render_mode`` must be None (render a scalar env instead). While every row has the same value,
     :data:`ROW_ATTRS` (``Ts``, ``n_steps``, ``trajectory``, ...) are attributes as on the scalar env;
     when rows differ they raise (read :attr:`contexts`).
@@ -161,6 +165,8 @@ class RTRobotVectorEnv(VectorEnv):
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         num_threads: int = 1,
         context: Context | Sequence[Context] | None = None,
+        reward: str = "log",
+        divergence_penalty: bool | float = True,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise SosmcError(f"num_envs must be an integer >= 1, got {num_envs!r}")
@@ -201,7 +207,8 @@ class RTRobotVectorEnv(VectorEnv):
             contexts, rigid_rows = self._plant_rows(plant, "plant", contexts)
         proto = RTRobotEnv(
             context=contexts[0], rtol=rtol, atol=atol, reward_length_scale=reward_length_scale,
-            reward_clip=reward_clip, control_cost_weight=control_cost_weight,
+            reward_clip=reward_clip, control_cost_weight=control_cost_weight, reward=reward,
+            divergence_penalty=divergence_penalty,
         )  # fmt: skip
         for name in _SHARED_ATTRS:
             setattr(self, name, getattr(proto, name))
@@ -211,8 +218,10 @@ class RTRobotVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, n)
         self._rew = np.empty(N_REW)
         self._rew[RW_INV_L2] = 1.0 / self.reward_length_scale**2
-        self._rew[RW_CLIP] = math.inf if self.reward_clip is None else self.reward_clip
+        self._rew[RW_CLIP] = self.tracking_cap
         self._rew[RW_CONTROL_COST_WEIGHT] = self.control_cost_weight
+        self._rew[RW_LOG] = 1.0 if self.reward == "log" else 0.0
+        self._rew[RW_DIVERGENCE_COST] = self.divergence_cost
 
         # kernel buffers
         self._X = np.zeros((n, N_STATE))
@@ -626,18 +635,39 @@ def _rows2(name: str, v: Any, n: int) -> np.ndarray:
     return a
 
 
+def check_episode_limit(max_episode_steps: Any, contexts: Sequence[Context]) -> None:
+    """Refuse a ``max_episode_steps`` (from :func:`gymnasium.make_vec`) shorter than a row's horizon.
+
+    The batched envs truncate every row at its own horizon (its context's ``n_steps``) and have no
+    ``TimeLimit``: a limit at least that long never binds, as ``gym.make``'s ``TimeLimit`` never binds on
+    a scalar env that truncates first; a shorter one would have to cut episodes, and is refused. None or
+    -1 (``gym.make``'s "no TimeLimit") means no limit.
+
+    Raises
+    ------
+    SosmcError
+        If ``max_episode_steps`` is not None, -1 or an integer >= 1, or is shorter than a row's horizon.
+    """
+    if max_episode_steps is None or (isinstance(max_episode_steps, (int, np.integer)) and max_episode_steps == -1):
+        return
+    if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
+            or max_episode_steps < 1:  # fmt: skip
+        raise SosmcError(f"max_episode_steps must be an integer >= 1 (or -1: none), got {max_episode_steps!r}")
+    longest = max(ctx.n_steps for ctx in contexts)
+    if longest > max_episode_steps:
+        raise SosmcError(
+            f"max_episode_steps={max_episode_steps} (the registration's unless given) is shorter than the env's own "
+            f"horizon n_steps={longest}; the env truncates itself: pass max_episode_steps={longest} (or -1)"
+        )
+
+
 def make_vector_env(num_envs: int = 1, **kwargs: Any) -> RTRobotVectorEnv:
     """``vector_entry_point`` of the registered ids: ``RTRobotVectorEnv(num_envs, **kwargs)``.
 
-    ``max_episode_steps`` (passed by :func:`gymnasium.make_vec` when a spec defines it) is
-    rejected unless it equals the horizon: the env truncates by itself.
+    ``max_episode_steps`` (passed by :func:`gymnasium.make_vec`: the registration's, 400, unless given) must not
+    be shorter than a row's horizon (:func:`check_episode_limit`): the env truncates by itself.
     """
     mes = kwargs.pop("max_episode_steps", None)
     env = RTRobotVectorEnv(num_envs=num_envs, **kwargs)
-    horizons = sorted({ctx.n_steps for ctx in env.contexts})
-    if mes is not None and [int(mes)] != horizons:
-        raise SosmcError(
-            f"max_episode_steps={mes} differs from the env's own horizon n_steps={horizons}; "
-            "set n_revolutions instead"
-        )
+    check_episode_limit(mes, env.contexts)
     return env

@@ -37,6 +37,8 @@ info values, ``OUT_*`` output of :func:`vector_step`; the plant vector's ``P_*``
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .._jit import njit
@@ -69,7 +71,7 @@ from .dynamics import (
     rhs_coefficients,
 )
 from .integrate import bs32_zoh_coeffs, bs32_zoh_into, bs32_zoh_rows, bs32_zoh_rows_parallel
-from .metrics import STATUS_NONFINITE, STATUS_OK, accumulate_window, tracking_errors_into
+from .metrics import MAX_ERR_R, STATUS_NONFINITE, STATUS_OK, accumulate_window, tracking_errors_into
 from .params import (
     N_PLANT_PARAMS,
     P_D0,
@@ -115,8 +117,8 @@ H_X, H_ERR, H_U, H_MEAS = 0, 6, 8, 10
 N_HIST = 14
 # cfg, shape (N_CFG,): the settings step_single reads.
 C_U_MAX, C_TS, C_RTOL, C_ATOL, C_INV_L2, C_REWARD_CLIP, C_CONTROL_COST_WEIGHT, C_QUANT = 0, 2, 3, 4, 5, 6, 7, 8
-C_DELAY = 10
-N_CFG = 11
+C_DELAY, C_REWARD_LOG, C_DIVERGENCE_COST = 10, 11, 12
+N_CFG = 13
 # rowf, shape (N, N_ROWF): the batched env's per-row float settings (its context).
 RF_U_MAX, RF_QUANT, RF_X0 = 0, 2, 4
 N_ROWF = 10
@@ -127,14 +129,19 @@ N_ROWI = 5
 # info values, shape (N_VALUES,): fbuf[0, F_VALUES:] and the OUT_VALUES columns of vector_step's out.
 V_Q_D, V_QBAR, V_U, V_F = 0, 2, 4, 6
 N_VALUES = 8
-# Columns of vector_step's out, shape (N, N_OUT): reward, its 4 terms, info values, t, terminated, truncated.
-OUT_REWARD, OUT_TERMS, OUT_VALUES, OUT_T, OUT_TERMINATED, OUT_TRUNCATED = 0, 1, 5, 13, 14, 15
-N_OUT = 16
-#: Reward terms in the OUT_TERMS columns, as negated costs (the ``info["reward/..."]`` values).
-N_TERMS = 4
+# Columns of vector_step's out, shape (N, N_OUT): reward, its 5 terms, info values, t, terminated, truncated.
+OUT_REWARD, OUT_TERMS, OUT_VALUES, OUT_T, OUT_TERMINATED, OUT_TRUNCATED = 0, 1, 6, 14, 15, 16
+N_OUT = 17
+#: Reward terms in the OUT_TERMS columns, as negated costs (the ``info["reward/..."]`` values):
+#: tracking_r, tracking_phi, tracking, control, divergence.
+N_TERMS = 5
 # reward settings of vector_step, shape (N_REW,)
-RW_INV_L2, RW_CLIP, RW_CONTROL_COST_WEIGHT = 0, 1, 2
-N_REW = 3
+RW_INV_L2, RW_CLIP, RW_CONTROL_COST_WEIGHT, RW_LOG, RW_DIVERGENCE_COST = 0, 1, 2, 3, 4
+N_REW = 5
+
+#: The per-step tracking rewards (``RTRobotEnv(reward=...)``): ``"log"``, ``-log(1 + c)``, and ``"quadratic"``,
+#: ``-c``, with ``c = (e_r^2 + e_phi^2) / l^2``.
+REWARDS = ("log", "quadratic")
 
 #: Every packed layout: name -> (length, ((field, offset, width), ...)), fields in order;
 #: ``tests/test_kernel_layouts.py`` checks that they are distinct, contiguous and cover the length.
@@ -152,7 +159,8 @@ LAYOUTS: dict[str, tuple[int, tuple[tuple[str, int, int], ...]]] = {
     "cfg": (N_CFG, (
         ("u_max", C_U_MAX, 2), ("Ts", C_TS, 1), ("rtol", C_RTOL, 1), ("atol", C_ATOL, 1), ("inv_l2", C_INV_L2, 1),
         ("reward_clip", C_REWARD_CLIP, 1), ("control_cost_weight", C_CONTROL_COST_WEIGHT, 1),
-        ("quantization", C_QUANT, 2), ("delay", C_DELAY, 1),
+        ("quantization", C_QUANT, 2), ("delay", C_DELAY, 1), ("reward_log", C_REWARD_LOG, 1),
+        ("divergence_cost", C_DIVERGENCE_COST, 1),
     )),
     "rowf": (N_ROWF, (("u_max", RF_U_MAX, 2), ("quantization", RF_QUANT, 2), ("x0", RF_X0, N_STATE))),
     "rowi": (N_ROWI, (
@@ -160,7 +168,8 @@ LAYOUTS: dict[str, tuple[int, tuple[tuple[str, int, int], ...]]] = {
         ("ref_off", RI_REF_OFF, 1),
     )),
     "rew": (N_REW, (("inv_l2", RW_INV_L2, 1), ("reward_clip", RW_CLIP, 1),
-                    ("control_cost_weight", RW_CONTROL_COST_WEIGHT, 1))),
+                    ("control_cost_weight", RW_CONTROL_COST_WEIGHT, 1), ("reward_log", RW_LOG, 1),
+                    ("divergence_cost", RW_DIVERGENCE_COST, 1))),
     "values": (N_VALUES, (("q_d", V_Q_D, 2), ("qbar", V_QBAR, 2), ("u", V_U, 2), ("f", V_F, 2))),
     "out": (N_OUT, (
         ("reward", OUT_REWARD, 1), ("terms", OUT_TERMS, N_TERMS), ("values", OUT_VALUES, N_VALUES),
@@ -414,15 +423,41 @@ def limit_action_into(a: np.ndarray, u_max: np.ndarray, u: np.ndarray) -> float:
     return a2
 
 
+def worst_tracking_cost(reward: str, reward_length_scale: float) -> float:
+    """The per-step tracking cost at the divergence threshold: one error of ``MAX_ERR_R = 0.25 m``.
+
+    ``c* = (0.25 m / l)^2``; ``log(1 + c*)`` for the log reward (15.65 at ``l = 0.1 mm``), ``c*`` for the
+    quadratic one (6.25e6 at ``l = 0.1 mm``). The log reward's default cap and the default per-step charge of
+    the divergence penalty (:class:`~sosmc_gym.RTRobotEnv`, Rewards).
+
+    Parameters
+    ----------
+    reward : str
+        ``"log"`` or ``"quadratic"`` (:data:`REWARDS`).
+    reward_length_scale : float
+        ``l`` [m].
+
+    Returns
+    -------
+    float
+        The cost (dimensionless).
+    """
+    if reward not in REWARDS:
+        raise ValueError(f"Unknown reward {reward!r}. Available: {list(REWARDS)}")
+    c = (MAX_ERR_R / reward_length_scale) ** 2
+    return math.log1p(c) if reward == "log" else c
+
+
 @njit
 def reward_terms(
-    err: np.ndarray, a2: float, inv_l2: float, reward_clip: float, control_cost_weight: float
+    err: np.ndarray, a2: float, inv_l2: float, reward_clip: float, control_cost_weight: float, log_reward: float
 ) -> tuple[float, float, float, float]:
     """The reward's terms (:class:`~sosmc_gym.RTRobotEnv`, Rewards) from the metric's errors.
 
     ``c_r = e_r^2 / l^2``, ``c_phi = e_phi^2 / l^2`` with each error capped at 1 m (finite
-    even when diverged), ``tracking = min(c_r + c_phi, reward_clip)``,
-    ``control = control_cost_weight * |a|^2``; the reward is ``-tracking - control``.
+    even when diverged), ``c = c_r + c_phi``; ``tracking = min(log(1 + c), reward_clip)`` for the
+    log reward, ``min(c, reward_clip)`` for the quadratic one; ``control = control_cost_weight * |a|^2``.
+    The reward is ``-tracking - control`` (minus :func:`divergence_cost` when the step diverged).
 
     Parameters
     ----------
@@ -436,6 +471,8 @@ def reward_terms(
         Cap of the tracking cost (``inf`` for none).
     control_cost_weight : float
         Weight of ``|a|^2``.
+    log_reward : float
+        1.0: the log reward ``log(1 + c)``; 0.0: the quadratic ``c``.
 
     Returns
     -------
@@ -450,9 +487,42 @@ def reward_terms(
     c_r = e_r * e_r * inv_l2
     c_phi = e_phi * e_phi * inv_l2
     tracking = c_r + c_phi
+    if log_reward != 0.0:
+        tracking = math.log1p(tracking)
     if tracking > reward_clip:
         tracking = reward_clip
     return c_r, c_phi, tracking, control_cost_weight * a2
+
+
+@njit
+def divergence_cost(status: int, k: int, n_steps: int, cost_per_step: float) -> float:
+    """The divergence penalty of a step: ``cost_per_step * (n_steps - k)`` if it diverged, else 0.
+
+    A run that diverges at sample ``k`` pays the worst per-step cost for every step of the horizon it
+    will not run, so that diverging early never raises the return (:class:`~sosmc_gym.RTRobotEnv`, Rewards).
+
+    Parameters
+    ----------
+    status : int
+        The step's ``STATUS_*`` code (``STATUS_OK``: no penalty).
+    k : int
+        The new sample index.
+    n_steps : int
+        The horizon [samples].
+    cost_per_step : float
+        Charge per remaining step (0: no penalty).
+
+    Returns
+    -------
+    float
+        The penalty (>= 0), subtracted from the reward.
+    """
+    if status == STATUS_OK or cost_per_step == 0.0:
+        return 0.0
+    remaining = n_steps - k
+    if remaining < 0:
+        remaining = 0
+    return cost_per_step * remaining
 
 
 @njit
@@ -465,22 +535,22 @@ def step_single(
     ref_table: np.ndarray,
     obs: np.ndarray,
     hist: np.ndarray,
-) -> tuple[int, float, float, float, float, int]:
+) -> tuple[int, float, float, float, float, float, int]:
     """The scalar environment's step: limit the action, advance row 0 by one sample, record.
 
     ``a`` (2,) is clipped to [-1, 1] and scaled by ``u_max`` into ``U[0]``
     (:func:`limit_action_into`); the plant is integrated from ``t_k = k Ts`` (:func:`bs32_zoh_into`);
     the new state, errors, command and measurement are written into row ``k`` of the history, and
     the observation uses the measurement of sample ``max(k - delay, 0)``; the reward terms come from
-    :func:`reward_terms`. The arrays come packed (few arguments: numba's call overhead grows with them).
+    :func:`reward_terms` and :func:`divergence_cost`. The arrays come packed (few arguments: numba's call overhead grows with them).
 
     Parameters
     ----------
     a : ndarray, shape (2,)
         Action.
     cfg : ndarray, shape (N_CFG,)
-        ``u_max (2), Ts, rtol, atol, inv_l2, reward_clip, control_cost_weight, quantization (2), delay``
-        at the ``C_*`` offsets.
+        ``u_max (2), Ts, rtol, atol, inv_l2, reward_clip, control_cost_weight, quantization (2), delay,
+        reward_log, divergence_cost`` at the ``C_*`` offsets.
     fbuf : ndarray, shape (1, N_FBUF)
         ``X (6) | h | U (2) | noise (4) | err (2)``, and ``values (8)``, which receives
         ``[q_d (2), qbar (2), u (2), f (2)]`` (``V_*`` offsets) for ``info``; ``F_*`` offsets.
@@ -489,7 +559,7 @@ def step_single(
     P : ndarray, shape (1, N_PLANT_PARAMS)
         The plant vector.
     ref_table : ndarray, shape (K + 1, 6)
-        The reference at the samples.
+        The reference at the samples (``K``: the horizon ``n_steps``).
     obs : ndarray, shape (1, 14)
         Receives the observation.
     hist : ndarray, shape (K + 1, N_HIST)
@@ -501,13 +571,16 @@ def step_single(
     status : int
         A ``STATUS_*`` code, or -1 (nothing done) if ``a`` is not finite.
     c_r, c_phi, tracking, control : float
-        Reward terms (:func:`reward_terms`); the reward is ``-tracking - control``.
+        Reward terms (:func:`reward_terms`).
+    divergence : float
+        The divergence penalty (:func:`divergence_cost`); the reward is ``-tracking - control - divergence``.
     n_rhs_evals : int
         Right-hand-side evaluations of this step.
     """
     u_max = cfg[C_U_MAX : C_U_MAX + 2]
     Ts, rtol, atol = cfg[C_TS], cfg[C_RTOL], cfg[C_ATOL]
     inv_l2, reward_clip, control_cost_weight = cfg[C_INV_L2], cfg[C_REWARD_CLIP], cfg[C_CONTROL_COST_WEIGHT]
+    log_reward, cost_per_step = cfg[C_REWARD_LOG], cfg[C_DIVERGENCE_COST]
     quant = cfg[C_QUANT : C_QUANT + 2]
     delay = int(cfg[C_DELAY])
     X, h, U = fbuf[:, F_X : F_X + N_STATE], fbuf[:, F_H], fbuf[:, F_U : F_U + 2]
@@ -517,7 +590,7 @@ def step_single(
     hist_m = hist[:, H_MEAS : H_MEAS + 4]
     values = fbuf[0, F_VALUES : F_VALUES + N_VALUES]
     if not (np.isfinite(a[0]) and np.isfinite(a[1])):
-        return -1, 0.0, 0.0, 0.0, 0.0, 0
+        return -1, 0.0, 0.0, 0.0, 0.0, 0.0, 0
     a2 = limit_action_into(a, u_max, U[0])
     work = np.empty((7, N_COEFFS))
     h_next, ne, ok = bs32_zoh_into(X[0], U[0], P[0], Ts, rtol, atol, h[0], work, k[0] * Ts)
@@ -530,9 +603,10 @@ def step_single(
     hist_err[kk, 1] = err[0, 1]
     hist_u[kk - 1, 0] = U[0, 0]
     hist_u[kk - 1, 1] = U[0, 1]
-    c_r, c_phi, tracking, control = reward_terms(err[0], a2, inv_l2, reward_clip, control_cost_weight)
+    c_r, c_phi, tracking, control = reward_terms(err[0], a2, inv_l2, reward_clip, control_cost_weight, log_reward)
+    divergence = divergence_cost(status[0], kk, ref_table.shape[0] - 1, cost_per_step)
     _info_values(0, X, U, ref_table[kk], values)
-    return status[0], c_r, c_phi, tracking, control, n_evals[0]
+    return status[0], c_r, c_phi, tracking, control, divergence, n_evals[0]
 
 
 @njit
@@ -655,7 +729,7 @@ def vector_step(
     Rows with ``autoreset[i]`` are reset (Gymnasium's next-step autoreset: their action is
     ignored, their reward is 0); the others get ``u = clip(a, -1, 1) u_max`` (their own ``u_max``,
     :func:`limit_action_into`), one sample of the integrator and the reward terms of
-    :func:`reward_terms`. Rows without friction and disturbance are integrated ``LANES`` at a time
+    :func:`reward_terms` and :func:`divergence_cost` (with the row's horizon). Rows without friction and disturbance are integrated ``LANES`` at a time
     (:func:`~sosmc_gym.sim.integrate.bs32_zoh_rows`), the others one by one
     (:func:`~sosmc_gym.sim.integrate.bs32_zoh_coeffs`); both run the scalar env's arithmetic.
 
@@ -691,10 +765,11 @@ def vector_step(
     rtol, atol : float
         Integrator tolerances.
     rew : ndarray, shape (N_REW,)
-        ``inv_l2, reward_clip, control_cost_weight`` (``RW_*``; ``reward_clip = inf`` for none).
+        ``inv_l2, reward_clip, control_cost_weight, reward_log, divergence_cost`` (``RW_*``; ``reward_clip = inf``
+        for none, ``reward_log`` 1.0 for the log reward, ``divergence_cost`` 0 for no divergence penalty).
     out : ndarray, shape (N, N_OUT)
         Receives, per row (the ``OUT_*`` columns): the reward, the info's reward terms
-        ``-c_r, -c_phi, -tracking, -control`` (zeros for reset rows), ``[q_d, qbar, u, f]`` at the
+        ``-c_r, -c_phi, -tracking, -control, -divergence`` (zeros for reset rows), ``[q_d, qbar, u, f]`` at the
         new sample (as :func:`step_single`), ``t`` [s], and ``terminated``, ``truncated`` as 0/1.
     n_threads : int
         1: integrate on this thread; more: the lanes in that many blocks on numba's threads.
@@ -737,13 +812,15 @@ def vector_step(
             kk = k[i]
             accumulate_window(win[i], err[i], kk, rowi[i, RI_K0], rowi[i, RI_K1])
             c_r, c_phi, tracking, control = reward_terms(
-                err[i], a2[i], rew[RW_INV_L2], rew[RW_CLIP], rew[RW_CONTROL_COST_WEIGHT]
+                err[i], a2[i], rew[RW_INV_L2], rew[RW_CLIP], rew[RW_CONTROL_COST_WEIGHT], rew[RW_LOG]
             )
-            out[i, OUT_REWARD] = -tracking - control
+            divergence = divergence_cost(status[i], kk, rowi[i, RI_N_STEPS], rew[RW_DIVERGENCE_COST])
+            out[i, OUT_REWARD] = -tracking - control - divergence
             out[i, OUT_TERMS] = -c_r
             out[i, OUT_TERMS + 1] = -c_phi
             out[i, OUT_TERMS + 2] = -tracking
             out[i, OUT_TERMS + 3] = -control
+            out[i, OUT_TERMS + 4] = -divergence
             terminated = status[i] != STATUS_OK
             out[i, OUT_TERMINATED] = 1.0 if terminated else 0.0
             out[i, OUT_TRUNCATED] = 1.0 if (not terminated and kk >= rowi[i, RI_N_STEPS]) else 0.0
