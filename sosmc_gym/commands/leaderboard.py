@@ -17,8 +17,15 @@ files); ``--scenario`` and ``--context`` are options of that suite and imply it.
 after its stem (``my_task.json`` -> ``my_task``). Without ``--scenario`` only the given contexts run;
 a file that cannot be read or is not a valid context exits with status 2 and one line naming it.
 
+``--policy model.zip`` of a plain Stable-Baselines3 or RL Zoo model (no sosmc-gym ``.json`` beside it) runs
+in the task its observation space fits (26 features: ``RTRobotResidual-v0``; 14: ``RTRobot-v0``'s own
+observations), or in the one ``--env ID`` names; a ``vecnormalize.pkl`` saved with it (the Zoo's
+``<env>_N/<env>/vecnormalize.pkl``, or beside the zip) is applied to its observations, announced on stderr.
+Spaces that fit no task, or an unknown id, exit with status 2 before the run.
+
 Loading a Stable-Baselines3 model file (``--policy model.zip``, or a shipped agent) unpickles
-it, which can run arbitrary code: only the shipped models and the files you name are loaded.
+it, which can run arbitrary code: only the shipped models, the files you name and the
+``vecnormalize.pkl`` saved with them are loaded.
 """
 
 from __future__ import annotations
@@ -56,6 +63,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", "-p", action="append", type=nonempty_str, default=[], metavar="SPEC",
                    help="extra policy to rank (repeatable): 'module:callable' or an SB3 model file .zip "
                         "(WARNING: loading a model unpickles it and can run code: trusted files only)")  # fmt: skip
+    p.add_argument("--env", default=None, metavar="ID",
+                   help="the registered id a --policy model without sosmc-gym metadata (plain SB3, RL Zoo) was "
+                        "trained on, e.g. RTRobotResidual-v0 (default: the task its observation space fits)")
     p.add_argument("--suite", default=None, metavar="VERSION",
                    help=f"benchmark suite: one of {list(SUITES)} (default 2.0; --scenario/--context imply 1.0)")
     p.add_argument("--track", action="append", default=None, metavar="NAME",
@@ -94,6 +104,8 @@ def _command_line(args: argparse.Namespace) -> list[str]:
         cmd += ["--set", name]
     for text in args.policy:
         cmd += ["--policy", text]
+    if getattr(args, "env", None):
+        cmd += ["--env", args.env]
     for name in args.scenario or []:
         cmd += ["--scenario", name]
     for path in getattr(args, "context", None) or []:
@@ -202,8 +214,9 @@ def run(args: argparse.Namespace) -> int:
             specs, skipped = default_policies(
                 include_agents=not args.no_agents, include_ilc=not args.no_ilc, include_ilc_relearn=args.ilc_relearn
             )
+            env_id = user_env_id(args)
             for text in args.policy:
-                spec = parse_user_policy(text)
+                spec = parse_user_policy(text, env_id, announce=lambda m: err.print(m, style="yellow", markup=False))
                 if spec.label in [s.label for s in specs] and spec.kind in ("agent", "sb3"):
                     # e.g. two runs' best.zip: tell them apart by their folder
                     spec = replace(spec, label=f"{spec.label} ({Path(spec.target).parent.name})")
@@ -224,6 +237,9 @@ def run(args: argparse.Namespace) -> int:
             for s in skipped:
                 err.print(f"[yellow]skipped {s['label']}: {s['reason']}")
 
+            from ..bench.suite2.batch import warm_up_kernels
+
+            warm_up_kernels()  # a fresh install compiles here, announced once, before the workers start
             n_runs = sum(len(e.seeds) for e in scenarios)
             columns = (TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
                        TimeElapsedColumn())  # fmt: skip
@@ -272,6 +288,20 @@ def run(args: argparse.Namespace) -> int:
         return 128 + exc.signum
 
 
+def user_env_id(args: argparse.Namespace) -> str | None:
+    """``--env``, checked: a registered id of this package (else :class:`SosmcError` naming it and the ids);
+    it needs a ``--policy`` model file."""
+    env_id = getattr(args, "env", None)
+    if env_id is None:
+        return None
+    from ..policies.agents import check_env_id
+
+    check_env_id(env_id)
+    if not any(text.endswith(".zip") for text in args.policy):
+        raise SosmcError(f"--env {env_id} names the task of a --policy model file (.zip); none was given")
+    return env_id
+
+
 def choose_suite(args: argparse.Namespace) -> str:
     """``--suite``, else ``"1.0"`` with ``--scenario``/``--context``, else ``"2.0"``; unknown or mixed options
     raise :class:`SosmcError` (one line, listing the valid names)."""
@@ -314,8 +344,9 @@ def run_suite2_command(args: argparse.Namespace) -> int:
     if not args.no_ilc and "repeat" in tracks:
         specs.append(PolicySpec(f"{ILC_RELEARN_LABEL} ({ILC_TRIALS} trials)", "ilc", "sosmc_gym.policies.ilc"))
     probe = Scenario("nominal-probe", "the nominal task", context=Context(), seed=0)
+    env_id = user_env_id(args)
     for text in args.policy:
-        spec = parse_user_policy(text)
+        spec = parse_user_policy(text, env_id, announce=lambda m: err.print(m, style="yellow", markup=False))
         if spec.label in [s.label for s in specs] and spec.kind in ("agent", "sb3"):
             spec = replace(spec, label=f"{spec.label} ({Path(spec.target).parent.name})")
         if spec.label in [s.label for s in specs]:
@@ -334,6 +365,9 @@ def run_suite2_command(args: argparse.Namespace) -> int:
         skipped.append({"label": "ILC", "reason": "--no-ilc"})
     for s in skipped:
         err.print(f"[yellow]skipped {s['label']}: {s['reason']}")
+    from ..bench.suite2.batch import warm_up_kernels
+
+    warm_up_kernels()  # a fresh install compiles here, announced once, before the workers start
     columns = (TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn())  # fmt: skip
     with Progress(*columns, console=err, disable=args.no_progress, transient=True) as bar:

@@ -54,6 +54,7 @@ import os
 import sys
 import zipfile
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -80,6 +81,10 @@ METADATA_VERSION = 1
 
 #: The algorithms an agent's metadata may name (``"algo"``).
 ALGOS = ("ppo", "sac", "td3")
+
+#: Observations a direct agent may act on (``wrappers.observation``): ``"scaled"`` (the default,
+#: :class:`~sosmc_gym.envs.wrappers.ScaledObservation`) or ``"raw"`` (the env's own, no wrapper).
+OBSERVATION_KINDS = ("scaled", "raw")
 
 #: Keys every agent metadata file must have.
 REQUIRED_METADATA_KEYS = ("algo", "wrappers")
@@ -120,16 +125,22 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
         An RTRobot environment (possibly wrapped already).
     wrappers : dict
         ``{"residual": {"base": name, "base_kwargs": {...}, "scale": [N, N m]}}`` for a residual
-        agent, or ``{"residual": None}`` for a direct agent (then :class:`ScaledObservation`).
+        agent, or ``{"residual": None}`` for a direct agent (then :class:`ScaledObservation`);
+        ``{"residual": None, "observation": "raw"}`` for a direct agent on the env's own
+        observations (a plain SB3 or RL Zoo model of ``RTRobot-v0``: no wrapper).
     base_alpha : float, optional
         Overrides the base controller's ``alpha`` of a residual agent [1].
     """
     from ..envs.wrappers import ResidualAction, ScaledObservation
 
     res = wrappers.get("residual")
+    raw = res is None and wrappers.get("observation", "scaled") == "raw"
     e: Any = env
     while isinstance(e, gym.Wrapper):  # already wrapped: leave it (after checking it matches)
         if isinstance(e, (ResidualAction, ScaledObservation)):
+            if raw:
+                raise SosmcError(f"env is already wrapped with a {type(e).__name__}, but the agent acts on the "
+                                 "RTRobot env's own observations")
             if isinstance(e, ResidualAction) != (res is not None):
                 want = "a ResidualAction" if res is not None else "a ScaledObservation (direct agent)"
                 raise SosmcError(f"env is already wrapped with a {type(e).__name__}, but the agent needs {want}")
@@ -137,6 +148,8 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
                 e.set_base_alpha(base_alpha)
             return env
         e = e.env
+    if raw:
+        return env
     if res is None:
         return ScaledObservation(env)
     kw = dict(res.get("base_kwargs", {}))
@@ -159,6 +172,9 @@ class LoadedAgent:
     base_alpha : float, optional
         Initial-estimate scale of the residual base controller used by :meth:`wrap_env`
         (default: the training value, usually 1). Ignored by direct agents.
+    obs_normalization : ObsNormalization, optional
+        VecNormalize statistics applied to every observation before the network sees it (a
+        model trained under SB3's ``VecNormalize``, e.g. by the RL Zoo); None: observations as is.
 
     Attributes
     ----------
@@ -167,13 +183,15 @@ class LoadedAgent:
     model : BaseAlgorithm
     base_alpha : float or None
         Settable; None for a direct agent.
+    obs_normalization : ObsNormalization or None
     """
 
     def __init__(self, model: Any, metadata: dict[str, Any], name: str = "agent",
-                 base_alpha: float | None = None) -> None:
+                 base_alpha: float | None = None, obs_normalization: ObsNormalization | None = None) -> None:
         self.model = model
         self.metadata = metadata
         self.name = name
+        self.obs_normalization = obs_normalization
         res = self.wrappers.get("residual")
         if res is None:
             self.base_alpha = None
@@ -201,8 +219,16 @@ class LoadedAgent:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        """SB3's ``predict`` on the wrapped observation: returns ``(action, state)``."""
+        """SB3's ``predict`` on the wrapped observation (normalized by :attr:`obs_normalization`, if
+        any; one observation or a batch of rows): returns ``(action, state)``."""
+        if self.obs_normalization is not None:
+            obs = self.obs_normalization(obs)
         return self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+
+    def copy_with(self, metadata: dict[str, Any], base_alpha: float | None = None) -> LoadedAgent:
+        """A new agent around the same (read-only) model and normalization, with ``metadata`` and ``base_alpha``."""
+        return LoadedAgent(self.model, metadata, name=self.name, base_alpha=base_alpha,
+                           obs_normalization=self.obs_normalization)
 
     def params(self) -> dict[str, Any]:
         """Provenance summary for result tables."""
@@ -468,6 +494,9 @@ def parse_metadata(text: str, source: str | Path) -> dict[str, Any]:
     wrappers = meta["wrappers"]
     if not isinstance(wrappers, dict) or "residual" not in wrappers:
         raise SosmcError(f"{source}: 'wrappers' must be an object with a 'residual' entry (null for a direct agent)")
+    if wrappers.get("observation", "scaled") not in OBSERVATION_KINDS:
+        raise SosmcError(f"{source}: 'wrappers.observation' must be one of {list(OBSERVATION_KINDS)}, "
+                         f"got {wrappers.get('observation')!r}")
     res = wrappers["residual"]
     if res is not None:
         scale = res.get("scale") if isinstance(res, dict) else None
@@ -553,8 +582,11 @@ def _check_spaces(model: Any, metadata: dict[str, Any], source: str | Path) -> N
     """The model's observation and action shapes must be the ones of its task's wrapped env."""
     from ..envs.wrappers import N_RESIDUAL_OBS, SCALED_OBS_NAMES
 
+    from ..sim.kernel import N_OBS
+
     residual = metadata["wrappers"]["residual"] is not None
-    want_obs = (N_RESIDUAL_OBS,) if residual else (len(SCALED_OBS_NAMES),)
+    raw = not residual and metadata["wrappers"].get("observation", "scaled") == "raw"
+    want_obs = (N_RESIDUAL_OBS,) if residual else (N_OBS,) if raw else (len(SCALED_OBS_NAMES),)
     got_obs = tuple(getattr(getattr(model, "observation_space", None), "shape", None) or ())
     got_act = tuple(getattr(getattr(model, "action_space", None), "shape", None) or ())
     if got_obs != want_obs or got_act != (2,):
@@ -642,6 +674,287 @@ def load_agent(path: str | Path, base_alpha: float | None = None, device: str = 
         raise SosmcError(f"{p}: cannot read the model: {exc.strerror or exc}") from exc
     model = _load_model(data, metadata, p, device)
     return LoadedAgent(model, metadata, name=p.stem, base_alpha=base_alpha)
+
+
+# ---------------------------------------------------------------------------
+# plain Stable-Baselines3 and RL Zoo models (no sosmc-gym metadata)
+
+
+#: File name of SB3's saved ``VecNormalize`` statistics (as the RL Zoo and SB3's docs name it).
+VECNORMALIZE_NAME = "vecnormalize.pkl"
+
+#: SB3 algorithms tried, in order, on a model file without metadata.
+SB3_ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG", "DQN")
+
+
+@dataclass(frozen=True)
+class ObsNormalization:
+    r"""Observation statistics of SB3's ``VecNormalize``, applied as it applies them at test time.
+
+    .. math:: o' = \mathrm{clip}\left((o - \mu) / \sqrt{\sigma^2 + \epsilon}, -c, c\right)
+
+    Parameters
+    ----------
+    mean, var : tuple of float
+        Running mean and variance of each observation feature (the observation's units).
+    epsilon : float
+        Added to the variance [units squared].
+    clip_obs : float
+        Bound of the normalized observation [1].
+    source : str
+        The file the statistics came from (for messages and the leaderboard's provenance).
+    """
+
+    mean: tuple[float, ...]
+    var: tuple[float, ...]
+    epsilon: float = 1e-8
+    clip_obs: float = 10.0
+    source: str = ""
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """The normalized observation(s), float32, same shape as ``obs`` (one row or a batch)."""
+        o = np.asarray(obs, dtype=np.float64)
+        mean, var = np.asarray(self.mean), np.asarray(self.var)
+        return np.clip((o - mean) / np.sqrt(var + self.epsilon), -self.clip_obs, self.clip_obs).astype(np.float32)
+
+
+def vecnormalize_beside(model_path: str | Path) -> Path | None:
+    """The ``vecnormalize.pkl`` saved with a model, or None: only two places are looked at.
+
+    The RL Zoo saves ``<log>/<algo>/<env>_N/<env>.zip`` and ``<log>/<algo>/<env>_N/<env>/vecnormalize.pkl``
+    (a folder named after the model's stem, beside it); a script may save it directly beside the zip. The
+    Zoo's place is tried first. Nothing is read here.
+    """
+    p = Path(model_path)
+    stem = p.name[: -len(".zip")] if p.name.endswith(".zip") else p.name
+    for cand in (p.parent / stem / VECNORMALIZE_NAME, p.parent / VECNORMALIZE_NAME):
+        if cand.is_file():
+            return cand
+    return None
+
+
+def read_vecnormalize(path: str | Path, n_obs: int) -> ObsNormalization | None:
+    """The observation statistics of a saved SB3 ``VecNormalize`` (None if it does not normalize observations).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``vecnormalize.pkl`` file (``VecNormalize.save`` writes a pickle of the wrapper).
+    n_obs : int
+        Number of observation features the model takes; the statistics must have as many.
+
+    Raises
+    ------
+    SosmcError
+        The file cannot be read or unpickled, is not a VecNormalize, or its statistics do not have
+        ``n_obs`` features; the message names the file.
+
+    .. warning:: This **unpickles** the file, which can run arbitrary code. It is called only for the
+       ``vecnormalize.pkl`` beside a model file the user named (:func:`vecnormalize_beside`: the RL Zoo's
+       place or the zip's own folder), never for a file found anywhere else: naming the model trusts the
+       folder it was saved in.
+    """
+    import pickle
+
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            obj = pickle.load(fh)  # trusted: saved beside the model file the user named (see the warning)
+    except Exception as exc:  # unpickling raises many kinds
+        raise SosmcError(f"{p}: cannot load the VecNormalize statistics ({_one_line(exc)})") from exc
+    rms = getattr(obj, "obs_rms", None)
+    if not hasattr(obj, "norm_obs") or rms is None:
+        raise SosmcError(f"{p}: not a saved Stable-Baselines3 VecNormalize (got a {type(obj).__name__})")
+    if not obj.norm_obs:
+        return None
+    mean = np.asarray(getattr(rms, "mean", None), dtype=np.float64).reshape(-1)
+    var = np.asarray(getattr(rms, "var", None), dtype=np.float64).reshape(-1)
+    if mean.shape != (n_obs,) or var.shape != (n_obs,) or not (np.all(np.isfinite(mean)) and np.all(var >= 0)):
+        raise SosmcError(f"{p}: VecNormalize statistics of {mean.size} features (finite mean, var >= 0 needed) "
+                         f"for a model of {n_obs} observations")
+    return ObsNormalization(tuple(mean.tolist()), tuple(var.tolist()), float(obj.epsilon), float(obj.clip_obs), str(p))
+
+
+def rtrobot_env_ids() -> list[str]:
+    """The registered Gymnasium ids of this package (entry points in :mod:`sosmc_gym`), sorted."""
+    out = []
+    for env_id, spec in gym.registry.items():
+        ep = spec.entry_point
+        module = ep.split(":", 1)[0] if isinstance(ep, str) else getattr(ep, "__module__", "")
+        if module == "sosmc_gym" or module.startswith("sosmc_gym."):
+            out.append(env_id)
+    return sorted(out)
+
+
+def check_env_id(env_id: str) -> str:
+    """``env_id`` if it is one of :func:`rtrobot_env_ids`, else :class:`SosmcError` naming it and the known ids."""
+    known = rtrobot_env_ids()
+    if env_id not in known:
+        raise SosmcError(f"unknown env id {env_id!r}: this package registers {known}")
+    return env_id
+
+
+def _controller_name(ctrl: Any) -> str | None:
+    from ..controllers import AdaptiveSOSMC, ComputedTorquePD, Kelly
+
+    if isinstance(ctrl, AdaptiveSOSMC):
+        return "sosmc_modified" if ctrl.modified else "sosmc"
+    if isinstance(ctrl, Kelly):
+        return "kelly"
+    if isinstance(ctrl, ComputedTorquePD):
+        return "pd"
+    return None
+
+
+def env_task(env_id: str) -> tuple[dict[str, Any], tuple[int, ...], tuple[int, ...]]:
+    """The task of a registered id: ``(wrappers, observation shape, action shape)``.
+
+    ``wrappers`` is a metadata ``"wrappers"`` entry (:func:`wrap_for_task`): the residual wrapper with its
+    base controller (name, ``gamma``, ``alpha``) and scale when the id's env has one, the scaled observation
+    of a direct agent, or ``{"residual": None, "observation": "raw"}`` for the env's own observations. The
+    env is made (not reset) and closed; the plant and path are the evaluation's, not the id's.
+    """
+    from ..envs.wrappers import ResidualAction, ScaledObservation
+
+    check_env_id(env_id)
+    env = gym.make(env_id, disable_env_checker=True)
+    try:
+        obs_shape = tuple(env.observation_space.shape or ())
+        act_shape = tuple(env.action_space.shape or ())
+        e: Any = env
+        wrappers: dict[str, Any] = {"residual": None, "observation": "raw"}
+        while isinstance(e, gym.Wrapper):
+            if isinstance(e, ResidualAction):
+                ctrl = e.base_controller
+                name = _controller_name(ctrl)
+                if name is None:
+                    raise SosmcError(f"{env_id}: its base controller {type(ctrl).__name__} has no name in the "
+                                     "leaderboard's tasks")
+                kw = {"alpha": float(ctrl.alpha)} | ({"gamma": float(ctrl.gamma)} if name != "pd" else {})
+                wrappers = {"residual": {"base": name, "base_kwargs": kw, "scale": list(e.scale)}}
+                break
+            if isinstance(e, ScaledObservation):
+                wrappers = {"residual": None, "observation": "scaled"}
+                break
+            e = e.env
+    finally:
+        env.close()
+    return wrappers, obs_shape, act_shape
+
+
+def _task_text(wrappers: dict[str, Any]) -> str:
+    res = wrappers.get("residual")
+    if res is None:
+        return f"direct ({wrappers.get('observation', 'scaled')} observation)"
+    return f"residual on {res['base']} {res.get('base_kwargs', {})}"
+
+
+def infer_task(model: Any, source: str | Path, env_id: str | None = None) -> tuple[str, dict[str, Any]]:
+    """The registered id and task (``wrappers``) a plain SB3 model acts in, from its spaces or ``env_id``.
+
+    With ``env_id`` the model's spaces must be that id's. Without it, every id of :func:`rtrobot_env_ids`
+    whose spaces are the model's is a candidate; ids of one task (``RTRobot-v0`` and ``RTRobotRigid-v0``:
+    the plant is the evaluation's) count once. None or several tasks raise.
+
+    Raises
+    ------
+    SosmcError
+        An unknown ``env_id``; spaces that fit no id or not ``env_id``'s; spaces that fit ids of different
+        tasks (give ``--env``). One line naming the file, the shapes and the ids.
+    """
+    got_obs = tuple(getattr(getattr(model, "observation_space", None), "shape", None) or ())
+    got_act = tuple(getattr(getattr(model, "action_space", None), "shape", None) or ())
+    if env_id is not None:
+        wrappers, obs, act = env_task(env_id)
+        if (obs, act) != (got_obs, got_act):
+            raise SosmcError(f"{source}: the model's spaces (observation {got_obs}, action {got_act}) are not "
+                             f"those of {env_id} (observation {obs}, action {act}): trained on another env?")
+        return env_id, wrappers
+    tasks: dict[str, list[str]] = {}
+    found: dict[str, dict[str, Any]] = {}
+    shapes = []
+    for eid in rtrobot_env_ids():
+        wrappers, obs, act = env_task(eid)
+        shapes.append(f"{eid} {obs}")
+        if (obs, act) == (got_obs, got_act):
+            key = json.dumps(wrappers, sort_keys=True)
+            tasks.setdefault(key, []).append(eid)
+            found[key] = wrappers
+    if not tasks:
+        raise SosmcError(f"{source}: the model's spaces (observation {got_obs}, action {got_act}) fit no env of "
+                         f"this package (observations: {', '.join(shapes)}; actions (2,))")
+    if len(tasks) > 1:
+        which = "; ".join(f"{' or '.join(ids)}: {_task_text(found[k])}" for k, ids in tasks.items())
+        raise SosmcError(f"{source}: the model's observation {got_obs} fits envs of different tasks ({which}): "
+                         "name the one it was trained on with --env ID")
+    key, ids = next(iter(tasks.items()))
+    return ids[0], found[key]
+
+
+def load_sb3_file(data: bytes, source: str | Path, device: str = "cpu") -> tuple[Any, str]:
+    """Unpickle a checked SB3 model zip (``data``: its bytes), trying :data:`SB3_ALGOS` in turn: ``(model, algo)``.
+
+    .. warning:: This unpickles the file: it can run arbitrary code. Load only files you trust.
+    """
+    try:
+        import stable_baselines3 as sb3
+    except ImportError as exc:
+        raise ModuleNotFoundError(f"loading {source} needs stable-baselines3 (pip install sosmc-gym[rl]): {exc}",
+                                  name="stable_baselines3") from exc
+    check_sb3_zip(data, source)
+    errors = []
+    for algo in SB3_ALGOS:
+        cls = getattr(sb3, algo, None)
+        if cls is None:
+            continue
+        try:
+            return cls.load(io.BytesIO(data), device=device), algo.lower()
+        except Exception as exc:  # the wrong algorithm raises various errors
+            errors.append(f"{algo}: {type(exc).__name__}")
+    raise SosmcError(f"{source} is not a Stable-Baselines3 model file any algorithm could load ({', '.join(errors)})")
+
+
+def load_sb3_artefact(path: str | Path, env_id: str | None = None, device: str = "cpu",
+                      announce: Any = None) -> LoadedAgent:  # fmt: skip
+    """A plain SB3 or RL Zoo model file (no sosmc-gym metadata) as a :class:`LoadedAgent` of its task.
+
+    The task (residual or direct, which base controller) comes from the model's spaces or ``env_id``
+    (:func:`infer_task`); a ``vecnormalize.pkl`` saved with the model (:func:`vecnormalize_beside`) is
+    applied to its observations, and ``announce(text)`` (if given) is told so. The agent's metadata
+    records the algorithm, the id (``task``), the wrappers and the statistics' file.
+
+    Raises
+    ------
+    SosmcError
+        Missing or unreadable file, not an SB3 model, spaces that fit no (or more than one) task, an unknown
+        ``env_id``, unusable VecNormalize statistics; one line naming the file.
+
+    .. warning:: This unpickles the model and its ``vecnormalize.pkl``: it can run arbitrary code. Name only
+       files you trust.
+    """
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise SosmcError(f"policy model file not found: {p}")
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise SosmcError(f"{p}: cannot read the model: {exc.strerror or exc}") from exc
+    check_sb3_zip(data, p)  # before anything is unpickled
+    if env_id is not None:
+        check_env_id(env_id)
+    model, algo = load_sb3_file(data, p, device)
+    used_id, wrappers = infer_task(model, p, env_id)
+    norm = None
+    vn = vecnormalize_beside(p)
+    if vn is not None:
+        norm = read_vecnormalize(vn, int(np.prod(model.observation_space.shape)))
+        if announce is not None:
+            announce(f"applying VecNormalize statistics from {vn}" if norm is not None else
+                     f"{vn}: VecNormalize without observation normalization, observations used as is")
+    metadata = {"metadata_version": METADATA_VERSION, "algo": algo, "task": used_id, "wrappers": wrappers,
+                "source": "Stable-Baselines3 model without sosmc-gym metadata",
+                "vecnormalize": None if norm is None else norm.source}  # fmt: skip
+    return LoadedAgent(model, metadata, name=p.stem, obs_normalization=norm)
 
 
 # ---------------------------------------------------------------------------

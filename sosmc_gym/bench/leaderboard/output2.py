@@ -93,7 +93,11 @@ def rich_tables(report: dict[str, Any]) -> list[Any]:
         title = (f"sosmc-gym leaderboard, suite {report['suite_version']}, track {name} ({', '.join(t['sets'])}): "
                  f"rho = RMS / RMS({ref}) per draw; fail = diverged, raised or RMS > 1 mm; cells: median RMS "
                  "of the successful draws [um]")  # fmt: skip
-        table = Table(title=title, title_justify="left")
+        notes = policy_error_lines(report, t["sets"], bullet="")
+        if not out:  # the first table also names the policies that were refused or skipped
+            notes += [f"skipped {sk['label']}: {sk['reason']}" for sk in report.get("skipped", [])]
+        table = Table(title=title, title_justify="left", caption="\n".join(notes) or None, caption_justify="left",
+                      caption_style="red")  # fmt: skip
         header, rows = track_rows(report, name)
         for i, col in enumerate(header):
             table.add_column(col, justify="left" if i in (1, len(header) - 1) else "right", overflow="fold")
@@ -117,18 +121,26 @@ def set_rows(report: dict[str, Any], set_name: str) -> tuple[list[str], list[lis
     return header, rows
 
 
-def _errors(report: dict[str, Any]) -> list[str]:
+def policy_error_lines(report: dict[str, Any], sets: Sequence[str] | None = None, bullet: str = "- ") -> list[str]:
+    """One line per policy and distinct error of a run that raised (on ``sets``, default all): the policy,
+    how many draws (the first three named), the error kind and message."""
     out = []
     for p in report["policies"]:
         seen: dict[str, list[str]] = {}
         for name, entry in p["sets"].items():
+            if sets is not None and name not in sets:
+                continue
             for r in entry["runs"]:
                 if r.get("error"):
                     seen.setdefault(f"{r.get('error_kind')}: {r['error']}", []).append(f"{name}/{r['index']}")
         for err, where in seen.items():
             more = f" and {len(where) - 3} more" if len(where) > 3 else ""
-            out.append(f"- {p['label']} ({len(where)} draws: {', '.join(where[:3])}{more}): {err}")
+            out.append(f"{bullet}{p['label']} ({len(where)} draws: {', '.join(where[:3])}{more}): {err}")
     return out
+
+
+def _errors(report: dict[str, Any]) -> list[str]:
+    return policy_error_lines(report)
 
 
 def render_markdown2(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
@@ -155,6 +167,9 @@ def render_markdown2(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
     for name, t in report["tracks"].items():
         header, rows = track_rows(report, name)
         out += ["", f"## Track {name}: {t['description']}", "", _md_table(header, rows)]
+        errs = policy_error_lines(report, t["sets"])
+        if errs:
+            out += ["", "Policy errors on this track (counted as failures):", "", *errs]
     rep = [p for p in report["policies"] if p.get("trials")]
     if rep:
         out += ["", "### Repeated trials", ""]

@@ -41,7 +41,10 @@ User policies (:func:`parse_user_policy`):
   estimate is not a multiple of the nominal unless it also takes ``theta_hat0``.
 - a path ending in ``.zip``: a Stable-Baselines3 model file. With its ``.json`` metadata
   beside it (as ``sosmc_gym.baselines.train`` writes), it is loaded by :func:`sosmc_gym.policies.agents.load_agent`
-  with the wrappers it was trained with; otherwise as a bare SB3 model acting on the env.
+  with the wrappers it was trained with; otherwise (a plain SB3 or RL Zoo model) as the agent of the
+  task its spaces name (``RTRobotResidual-v0``'s 26 observations: the residual task; ``RTRobot-v0``'s
+  14: the env's own observations) or ``--env ID`` names, with the ``vecnormalize.pkl`` saved beside it
+  (the Zoo's ``<env>_N/<env>/vecnormalize.pkl``, or in the zip's folder) applied to its observations.
   :func:`parse_user_policy` loads it once up front, so a truncated or non-SB3 zip, or bad
   metadata, raises :class:`~sosmc_gym.errors.SosmcError` (naming the file and the problem)
   before any episode runs.
@@ -97,11 +100,13 @@ class PolicySpec:
         ``"ilc_shipped"`` (``target`` is the manifest name of the shipped ILC file), ``"agent"``
         (``target`` is a shipped agent's bare name or a user's model file, loaded by
         :func:`sosmc_gym.policies.agents.load_agent`), ``"callable"`` (``target`` is
-        ``module:attr``), ``"sb3"`` (``target`` is a model file loaded by SB3 directly).
+        ``module:attr``), ``"sb3"`` (``target`` is a model file without metadata, a plain SB3 or RL
+        Zoo model: :func:`sosmc_gym.policies.agents.load_sb3_artefact`).
     target : str
         What to build, see ``kind``.
     kwargs : tuple of (str, object)
-        Extra keyword arguments of the controller (reference kind only), e.g. ``gamma``.
+        Extra keyword arguments of the controller (reference kind), e.g. ``gamma``; for kind ``"sb3"``,
+        ``env_id``: the registered id whose task the model acts in.
     """
 
     label: str
@@ -156,7 +161,7 @@ class PolicySpec:
             return _fresh_agent(self.target, alpha, theta_hat0)
         if self.kind == "sb3":
             _single_thread_torch()
-            return load_sb3_model(Path(self.target))
+            return _fresh_agent(self.target, alpha, theta_hat0, env_id=dict(self.kwargs).get("env_id"), plain=True)
         obj = resolve_callable(self.target)
         return _instantiate(obj, alpha, theta_hat0)
 
@@ -258,11 +263,15 @@ def _single_thread_torch() -> None:
 _AGENT_CACHE: dict[tuple[Any, ...], Any] = {}
 
 
-def _cached_agent(target: str | Path) -> Any:
-    """The LoadedAgent of ``target`` (a shipped agent's bare name or a model path), loaded once per process."""
+def _cached_agent(target: str | Path, env_id: str | None = None, plain: bool = False) -> Any:
+    """The LoadedAgent of ``target`` (a shipped agent's bare name or a model path), loaded once per process.
+
+    ``plain``: a Stable-Baselines3 or RL Zoo model without metadata, in the task of ``env_id`` (None: of its
+    spaces), with the ``vecnormalize.pkl`` saved beside it (:func:`sosmc_gym.policies.agents.load_sb3_artefact`).
+    """
     from ...policies import agents
 
-    if agents.is_shipped_name(target):  # hash-checked against the manifest when it is loaded
+    if not plain and agents.is_shipped_name(target):  # hash-checked against the manifest when it is loaded
         key: tuple[Any, ...] = ("shipped", str(target))
         source: str | Path = str(target)
     else:
@@ -271,17 +280,26 @@ def _cached_agent(target: str | Path) -> Any:
             st = path.stat()
         except OSError as exc:
             raise SosmcError(f"policy model file not found: {path} ({exc.strerror})") from exc
-        key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+        key = (str(path.resolve()), st.st_size, st.st_mtime_ns, plain, env_id)
         source = path
     if key not in _AGENT_CACHE:
-        _AGENT_CACHE[key] = agents.load_agent(source)
+        _AGENT_CACHE[key] = agents.load_sb3_artefact(source, env_id) if plain else agents.load_agent(source)
     return _AGENT_CACHE[key]
 
 
-def cached_agent(target: str | Path) -> Any:
+def cached_agent(target: str | Path, env_id: str | None = None, plain: bool = False) -> Any:
     """The :class:`~sosmc_gym.policies.agents.LoadedAgent` of ``target`` (a shipped agent's bare name, checked
-    against the manifest, or a model path), loaded once per process and shared (do not change it)."""
-    return _cached_agent(target)
+    against the manifest, or a model path), loaded once per process and shared (do not change it).
+
+    ``plain`` (a spec of kind ``"sb3"``): a model file without metadata, in the task of ``env_id``."""
+    return _cached_agent(target, env_id, plain)
+
+
+def spec_agent(spec: PolicySpec) -> Any:
+    """The shared :class:`~sosmc_gym.policies.agents.LoadedAgent` of an ``"agent"`` or ``"sb3"`` spec."""
+    if spec.kind == "sb3":
+        return _cached_agent(spec.target, dict(spec.kwargs).get("env_id"), plain=True)
+    return _cached_agent(spec.target)
 
 
 def single_thread_torch() -> None:
@@ -290,7 +308,8 @@ def single_thread_torch() -> None:
 
 
 def _fresh_agent(
-    target: str | Path, alpha: float | None, theta_hat0: tuple[float, float, float] | None = None
+    target: str | Path, alpha: float | None, theta_hat0: tuple[float, float, float] | None = None,
+    env_id: str | None = None, plain: bool = False,
 ) -> Any:
     """A new LoadedAgent for ``target``, sharing the (read-only) SB3 model.
 
@@ -303,12 +322,14 @@ def _fresh_agent(
 
     from ...policies import agents
 
-    loaded = _cached_agent(target)
+    loaded = _cached_agent(target, env_id, plain=bool(plain))
     metadata = copy.deepcopy(loaded.metadata)
     residual = (metadata.get("wrappers") or {}).get("residual")
     if theta_hat0 is not None and isinstance(residual, dict):
         residual["base_kwargs"] = {**residual.get("base_kwargs", {}), "theta_hat0": tuple(theta_hat0)}
-    return agents.LoadedAgent(loaded.model, metadata, name=loaded.name, base_alpha=alpha)
+    norm = getattr(loaded, "obs_normalization", None)  # a plain SB3 / RL Zoo model's VecNormalize statistics
+    extra = {} if norm is None else {"obs_normalization": norm}
+    return agents.LoadedAgent(loaded.model, metadata, name=loaded.name, base_alpha=alpha, **extra)
 
 
 def agent_label(path: Path, agent: Any | None = None) -> str:
@@ -472,59 +493,31 @@ def _instantiate(obj: Any, alpha: float | None, theta_hat0: tuple[float, float, 
     return policy
 
 
-def load_sb3_model(path: Path) -> Any:
-    """Load a Stable-Baselines3 model file (no metadata), trying each algorithm of SB3 in turn.
+def load_sb3_model(path: Path, env_id: str | None = None) -> Any:
+    """Load a Stable-Baselines3 or RL Zoo model file (no metadata) as the agent of its task.
 
-    The file is checked first (a whole zip with SB3's entries, nothing unpickled yet), and the
-    model's spaces must be the env's own (it acts on raw observations and actions).
+    See :func:`sosmc_gym.policies.agents.load_sb3_artefact`: the file is checked first (a whole zip with
+    SB3's entries, nothing unpickled yet), each SB3 algorithm is tried in turn, the task (residual or
+    direct, which base controller) comes from the model's spaces or ``env_id``, and a ``vecnormalize.pkl``
+    saved with the model is applied to its observations.
 
     Raises
     ------
     SosmcError
-        The file cannot be read, is not an SB3 model zip, no algorithm loads it, or its spaces
-        do not fit the env; the message names the file.
+        The file cannot be read, is not an SB3 model zip, no algorithm loads it, its spaces fit no task (or
+        several: give ``env_id``) or not ``env_id``'s; the message names the file.
     ModuleNotFoundError
         Stable-Baselines3 is not installed.
 
-    .. warning:: This unpickles the file: it can run arbitrary code. Load only files you trust.
+    .. warning:: This unpickles the file (and its ``vecnormalize.pkl``): it can run arbitrary code. Load
+       only files you trust.
     """
-    import io
+    from ...policies.agents import load_sb3_artefact
 
-    from ...envs.env import RTRobotEnv
-    from ...policies.agents import check_sb3_zip
-
-    try:
-        import stable_baselines3 as sb3
-    except ImportError as exc:
-        raise ModuleNotFoundError(f"loading {path} needs stable-baselines3 (pip install sosmc-gym[rl]): {exc}",
-                                  name="stable_baselines3") from exc
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise SosmcError(f"policy model file {path}: cannot read it: {exc.strerror or exc}") from exc
-    check_sb3_zip(data, path)
-    errors = []
-    for algo in ("PPO", "SAC", "TD3", "A2C", "DDPG", "DQN"):
-        cls = getattr(sb3, algo, None)
-        if cls is None:
-            continue
-        try:
-            model = cls.load(io.BytesIO(data), device="cpu")
-        except Exception as exc:  # the wrong algorithm raises various errors
-            errors.append(f"{algo}: {type(exc).__name__}")
-            continue
-        env = RTRobotEnv()
-        want = (env.observation_space.shape, env.action_space.shape)
-        got = (getattr(model.observation_space, "shape", None), getattr(model.action_space, "shape", None))
-        if got != want:
-            raise SosmcError(f"{path}: the model's spaces (observation {got[0]}, action {got[1]}) are not the env's "
-                             f"(observation {want[0]}, action {want[1]}); a model trained by sosmc-gym train needs "
-                             "its .json metadata beside it")
-        return model
-    raise SosmcError(f"{path} is not a Stable-Baselines3 model file any algorithm could load ({', '.join(errors)})")
+    return load_sb3_artefact(Path(path), env_id)
 
 
-def parse_user_policy(text: str) -> PolicySpec:
+def parse_user_policy(text: str, env_id: str | None = None, announce: Any = None) -> PolicySpec:
     """A spec for ``--policy TEXT``: an SB3 ``.zip`` file or ``module:callable``.
 
     The target is checked here, so a mistake fails before the run starts: the file exists and
@@ -532,10 +525,16 @@ def parse_user_policy(text: str) -> PolicySpec:
     or :func:`load_sb3_model`), the module imports, the attribute is callable. A model file is
     the user's choice: naming it trusts it (loading unpickles it).
 
+    A model without sosmc-gym metadata (plain SB3, the RL Zoo) runs in the task of its spaces or of
+    ``env_id`` (``--env``, a registered id), with the ``vecnormalize.pkl`` saved beside it applied to its
+    observations; ``announce(text)`` is told which statistics file is applied. The spec (kind ``"sb3"``)
+    records the id, so every worker rebuilds the same task. With metadata, ``env_id`` must fit the model.
+
     Raises
     ------
     SosmcError
-        With a one-line message naming the file or module and what is wrong.
+        With a one-line message naming the file or module and what is wrong (also: an unknown
+        ``env_id``, or a model whose spaces fit no task, several tasks, or not ``env_id``'s).
     ModuleNotFoundError
         A ``.zip`` policy needs Stable-Baselines3, which is not installed.
     """
@@ -545,13 +544,20 @@ def parse_user_policy(text: str) -> PolicySpec:
             raise SosmcError(f"policy model file not found: {path}")
         from ...policies import agents
 
+        if env_id is not None:
+            agents.check_env_id(env_id)
         _single_thread_torch()
         if agents.metadata_path(path).exists():  # trained here: its wrappers come from the metadata
-            _cached_agent(path.resolve())  # validates metadata and model now, reused by -j 1
+            agent = _cached_agent(path.resolve())  # validates metadata and model now, reused by -j 1
+            if env_id is not None:
+                agents.infer_task(agent.model, path, env_id)  # the id's spaces must be the model's
             return PolicySpec(agent_label(path), "agent", str(path.resolve()))
-        # a bare SB3 model: it acts on the env's own observations and actions
-        load_sb3_model(path)
-        return PolicySpec(f"SB3 {path.stem}", "sb3", str(path.resolve()))
+        # a plain SB3 / RL Zoo model: the task of its spaces (or --env), its VecNormalize statistics
+        agent = agents.load_sb3_artefact(path.resolve(), env_id, announce=announce)
+        used = agent.metadata["task"]
+        key = (str(path.resolve()), path.stat().st_size, path.stat().st_mtime_ns, True, used)
+        _AGENT_CACHE[key] = agent  # reused by -j 1
+        return PolicySpec(f"SB3 {path.stem}", "sb3", str(path.resolve()), (("env_id", used),))
     resolve_callable(text)
     return PolicySpec(text, "callable", text)
 
@@ -572,4 +578,5 @@ __all__ = [
     "shipped_agent_specs",
     "shipped_ilc_specs",
     "single_thread_torch",
+    "spec_agent",
 ]

@@ -42,7 +42,7 @@ ILC_SEED_OFFSET = 1000
 EXPOSURE_KEY = "exposure"
 
 #: Submission order by kind (longest first).
-_COST = {"ilc": 0, "agent": 1, "sb3": 2, "callable": 2, "ilc_shipped": 3, "reference": 4}
+_COST = {"ilc": 0, "agent": 1, "sb3": 1, "callable": 2, "ilc_shipped": 3, "reference": 4}
 
 
 @dataclass
@@ -132,11 +132,11 @@ def run_task(spec: PolicySpec, set_name: str, first: int, contexts: list[Any], s
             policy = ILCPolicy.load(str(shipped_file(spec.target)))
             stage = "episode"
             results = batch.run_frozen_ilc_batch(policy, contexts, seeds)
-        elif spec.kind == "agent":
-            from .policies import cached_agent
+        elif spec.kind in ("agent", "sb3"):  # a plain SB3 / RL Zoo model is an agent of its task too
+            from .policies import spec_agent
 
             _single_thread()
-            agent = cached_agent(spec.target)
+            agent = spec_agent(spec)
             stage = "episode"
             results = batch.run_agent_batch(agent, contexts, seeds)
         elif spec.kind == "ilc":
@@ -146,11 +146,8 @@ def run_task(spec: PolicySpec, set_name: str, first: int, contexts: list[Any], s
                 res, tr = relearned_ilc_result(ctx, seed)
                 results.append(res)
                 trials.append(tr)
-        else:  # a user's callable or bare SB3 model: row by row, built per draw like a suite-1.0 scenario
+        else:  # a user's callable: row by row, built per draw like a suite-1.0 scenario
             from ..scenarios import Scenario
-
-            if spec.kind == "sb3":
-                _single_thread()
 
             def build(ctx: Any) -> Any:
                 return spec.build(Scenario(f"{set_name}-draw", "suite 2.0 draw", context=ctx, seed=0))

@@ -13,9 +13,10 @@ per-draw metrics with far fewer Python steps:
 - **SB3 agents** (:class:`~sosmc_gym.policies.agents.LoadedAgent`): the batched env of their task
   (:class:`~sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv` with each row's base controller started from
   its draw's ``theta_hat0``, or :class:`~sosmc_gym.envs.residual_vec.RTRobotScaledVectorEnv` for a direct
-  agent) and one batched ``predict`` per sample; an agent without such an env (a base controller given as an
+  agent; :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv` for a plain SB3 / RL Zoo model of the env's own
+  observations) and one batched ``predict`` per sample (after the agent's VecNormalize statistics, if any); an agent without such an env (a base controller given as an
   object) runs one scalar env per draw, stepped in lockstep, still with one ``predict`` per sample;
-- anything else (a user's callable, a bare SB3 model): row by row, :func:`sosmc_gym.evaluate`.
+- anything else (a user's callable): row by row, :func:`sosmc_gym.evaluate`.
 
 Batched and scalar evaluation give the same per-draw metrics: bit for bit for the controllers and
 the ILC (the vector env's rows are scalar envs bit for bit, the controller kernels are row-wise), to
@@ -182,14 +183,19 @@ def run_frozen_ilc_batch(policy: Any, contexts: Sequence[Context], seeds: Sequen
 def agent_vector_env(agent: Any, contexts: Sequence[Context]) -> Any:
     """The batched env of ``agent``'s task on ``contexts``, or None if there is none.
 
-    A direct agent: :class:`~sosmc_gym.envs.residual_vec.RTRobotScaledVectorEnv`; a residual agent with a
+    A direct agent: :class:`~sosmc_gym.envs.residual_vec.RTRobotScaledVectorEnv` (or, on the env's own
+    observations, ``wrappers.observation == "raw"``: :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv`); a residual agent with a
     named base whose ``base_kwargs`` set at most ``gamma``, ``alpha`` and ``theta_hat0``:
     :class:`~sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv` with each row's base started from its
     context's ``theta_hat0`` (as the leaderboard starts a residual agent's base on each task).
     """
     from ...envs.residual_vec import RTRobotResidualVectorEnv, RTRobotScaledVectorEnv
+    from ...envs.vector_env import RTRobotVectorEnv
 
-    res = (getattr(agent, "metadata", None) or {}).get("wrappers", {}).get("residual")
+    wrappers = (getattr(agent, "metadata", None) or {}).get("wrappers", {})
+    res = wrappers.get("residual")
+    if res is None and wrappers.get("observation", "scaled") == "raw":  # the env's own observations
+        return RTRobotVectorEnv(len(contexts), context=list(contexts))
     if res is None:
         return RTRobotScaledVectorEnv(len(contexts), context=list(contexts))
     kw = dict(res.get("base_kwargs") or {})
@@ -215,13 +221,14 @@ def run_agent_batch(agent: Any, contexts: Sequence[Context], seeds: Sequence[int
             meta = copy.deepcopy(agent.metadata)
             res = meta["wrappers"]["residual"]
             res["base_kwargs"] = {**res.get("base_kwargs", {}), "theta_hat0": tuple(ctx.theta_hat0)}
-            return LoadedAgent(agent.model, meta, name=agent.name)
+            return LoadedAgent(agent.model, meta, name=agent.name,
+                               obs_normalization=getattr(agent, "obs_normalization", None))
 
         return run_agent_lockstep(make, contexts, seeds)
-    model = agent.model
 
     def act(obs: np.ndarray, start: np.ndarray, k: int) -> np.ndarray:
-        actions, _ = model.predict(obs, episode_start=start, deterministic=True)
+        # the agent's predict: its VecNormalize statistics (a plain SB3 / RL Zoo model) apply first
+        actions, _ = agent.predict(obs, episode_start=start, deterministic=True)
         return actions
 
     return rollout_vector(act, contexts, seeds, env=env)
@@ -252,7 +259,7 @@ def run_agent_lockstep(
     start = True
     while alive.any():
         rows = np.flatnonzero(alive)
-        actions, _ = model.predict(obs[rows], episode_start=np.full(len(rows), start), deterministic=True)
+        actions, _ = agents[0].predict(obs[rows], episode_start=np.full(len(rows), start), deterministic=True)
         start = False
         for j, i in enumerate(rows):
             o, _, term, trunc, _ = envs[i].step(actions[j])
@@ -293,6 +300,35 @@ def run_scalar(build: Callable[[Context], Any], contexts: Sequence[Context], see
     return out
 
 
+def warm_up_kernels() -> bool:
+    """Compile (or load from numba's cache) the kernels a leaderboard run uses, in this process; returns
+    whether they were compiled before (:func:`sosmc_gym._jit.kernels_cached`).
+
+    Run before a process pool starts, so that the workers load the kernels from the cache instead of each
+    compiling them; the first compilation is announced on stderr (:data:`sosmc_gym._jit.COMPILE_NOTICE`,
+    once, inherited by the workers) and the marker of :func:`sosmc_gym._jit.mark_compiled` written after it.
+    """
+    from ..._jit import kernels_cached, mark_compiled
+    from ...envs.env import RTRobotEnv
+    from ...envs.residual_vec import RTRobotResidualVectorEnv, RTRobotScaledVectorEnv
+
+    if kernels_cached():
+        return True
+    ctx = [Context()]
+    for name, kw in (("sosmc", {"gamma": 100.0}), ("sosmc_modified", {"gamma": 100.0}), ("kelly", {"gamma": 100.0}),
+                     ("pd", {})):  # fmt: skip
+        run_controller_batch(name, kw, ctx, [0])
+    for env in (RTRobotResidualVectorEnv(1, context=ctx), RTRobotScaledVectorEnv(1, context=ctx)):
+        env.reset(seed=[0])
+        env.step(np.zeros((1, 2), dtype=np.float32))
+        env.close()
+    env1 = RTRobotEnv()
+    env1.reset(seed=0)
+    env1.step(np.zeros(2, dtype=np.float32))
+    mark_compiled()
+    return False
+
+
 def timed(fn: Callable[..., list[dict[str, Any]]], *args: Any) -> tuple[list[dict[str, Any]], float]:
     """``fn(*args)`` and its wall time [s]."""
     t0 = time.perf_counter()
@@ -313,4 +349,5 @@ __all__ = [
     "run_frozen_ilc_batch",
     "run_scalar",
     "timed",
+    "warm_up_kernels",
 ]
