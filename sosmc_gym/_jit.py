@@ -98,6 +98,127 @@ else:  # pragma: no cover
     CACHE_INDEX_LOCKED = False
 
 
+# ---------------------------------------------------------------------------
+# the first-run compilation notice
+
+#: Printed on stderr once, before the first kernel compiles, when the kernels are not cached yet.
+COMPILE_NOTICE = "compiling the simulation kernels once, about 20 s (cached in {dir})"
+
+#: Set (to "1") once the notice was printed, so that the worker processes started after it stay quiet.
+NOTICE_ENV = "SOSMC_GYM_COMPILE_NOTICE_SHOWN"
+
+_NOTICE_SHOWN = False
+
+
+def cache_dir() -> str:
+    """Where numba caches the kernels: ``NUMBA_CACHE_DIR`` if set, else the package's ``__pycache__``
+    (numba's default beside the source, used when writable) or numba's user-wide fallback."""
+    env = os.environ.get("NUMBA_CACHE_DIR", "")
+    if env:
+        return env
+    here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__")
+    if os.access(os.path.dirname(here), os.W_OK):
+        return here
+    return os.path.join(os.path.expanduser("~"), ".cache", "numba")  # pragma: no cover - a read-only install
+
+
+def _cpu_key() -> str:
+    try:
+        import llvmlite.binding as llvm
+
+        return f"{llvm.get_host_cpu_name()}|{llvm.get_host_cpu_features().flatten()}"
+    except Exception:  # pragma: no cover - another llvmlite
+        import platform
+
+        return platform.machine() + "|" + platform.processor()
+
+
+def compile_marker() -> str | None:
+    """Path of this installation's "kernels compiled" marker in :func:`cache_dir` (None without numba).
+
+    The file name is keyed by the package version, numba's version, Python's and the CPU (name and
+    features, as numba targets them): another version or machine compiles again, and is announced again.
+    """
+    if not HAVE_NUMBA:
+        return None
+    import hashlib
+    import sys
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        pkg = version("sosmc-gym")
+    except PackageNotFoundError:  # pragma: no cover - a source tree without metadata
+        pkg = "unknown"
+    key = "|".join((pkg, _numba.__version__, sys.version.split()[0], _cpu_key()))
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    return os.path.join(cache_dir(), f"sosmc_gym-kernels-{digest}.compiled")
+
+
+def kernels_cached() -> bool:
+    """True if :func:`mark_compiled` ran for this installation and machine (or numba is absent: nothing compiles)."""
+    path = compile_marker()
+    return path is None or os.path.isfile(path)
+
+
+def mark_compiled() -> None:
+    """Write the marker of :func:`compile_marker` (after a successful warm-up); a read-only cache is ignored."""
+    path = compile_marker()
+    if path is None or os.path.isfile(path):
+        return
+    try:
+        from .files import atomic_write
+
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        atomic_write(path, "the sosmc-gym kernels of this version, numba and CPU are compiled in this cache\n")
+    except OSError:  # pragma: no cover - a read-only cache directory
+        pass
+
+
+def announce_compilation(stream: Any = None) -> bool:
+    """Print :data:`COMPILE_NOTICE` on ``stream`` (stderr) once per process tree, unless the kernels are cached.
+
+    Returns whether it printed. Called by the numba compile listener before the first compilation of a
+    process (a cache miss), and by commands before a warm-up.
+    """
+    global _NOTICE_SHOWN
+    if _NOTICE_SHOWN or os.environ.get(NOTICE_ENV) == "1" or kernels_cached():
+        return False
+    _NOTICE_SHOWN = True
+    os.environ[NOTICE_ENV] = "1"  # inherited by the pool's workers: they stay quiet
+    import sys
+
+    print(COMPILE_NOTICE.format(dir=cache_dir()), file=stream or sys.stderr, flush=True)
+    return True
+
+
+def _install_compile_listener() -> bool:
+    """Announce at numba's first ``numba:compile`` event of this process (numba's public event API).
+
+    numba raises that event only when a signature is not in the on-disk cache, just before compiling it,
+    so the notice comes exactly when a compilation is about to happen and never on a cached run.
+    """
+    try:
+        from numba.core import event
+    except ImportError:  # pragma: no cover - another numba layout
+        return False
+
+    class _Notice(event.Listener):
+        def on_start(self, ev: Any) -> None:
+            data = ev.data if isinstance(ev.data, dict) else {}
+            func = getattr(data.get("dispatcher"), "py_func", None)
+            if str(getattr(func, "__module__", "")).startswith("sosmc_gym"):  # our kernels only
+                announce_compilation()
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    event.register("numba:compile", _Notice())
+    return True
+
+
+COMPILE_LISTENER = HAVE_NUMBA and _install_compile_listener()
+
+
 def njit(
     func: F | None = None, *, error_model: str = "python", inline: str = "never", parallel: bool = False
 ) -> Any:
