@@ -12,7 +12,10 @@ the estimate ``theta_hat``). :func:`plot_episode` draws a
   linear scale zoomed to the last revolution and as magnitudes on a log scale;
 - the commands ``u`` (zero-order hold, as applied) and the motor forces ``f``;
 - ``s`` and ``s_dot`` (SOSMC), or ``v`` and ``theta_hat_dot`` (Kelly);
-- ``theta_hat`` against the plant's true ``theta``.
+- ``theta_hat`` against the plant's true ``theta``;
+- for a residual agent (a trained policy with ``wrap_env``), its base controller's command ``u_base``
+  and its own residual ``u_residual`` per joint (the residual env's ``info``), with the base
+  controller's ``s``, ``s_dot`` and ``theta_hat``.
 
 matplotlib is an optional dependency (``pip install "sosmc-gym[plots]"``); figures are
 built with :class:`matplotlib.figure.Figure` and saved through the Agg canvas, so no GUI
@@ -122,6 +125,9 @@ class Rollout:
 
     result: TrackingResult
     internals: dict[str, np.ndarray] = field(default_factory=dict)
+    #: A residual agent's commands per sample (K rows): ``u_base`` of its base controller and the agent's
+    #: ``u_residual`` [N, N m] (from the residual env's ``info``); empty for other policies.
+    commands: dict[str, np.ndarray] = field(default_factory=dict)
     plant: PlantParams | Context = field(default_factory=PlantParams)
     label: str = ""
     Ts: float = 0.01
@@ -169,6 +175,8 @@ def rollout_with_internals(
     elif env_kwargs:
         raise TypeError(f"env_kwargs given together with env: {sorted(env_kwargs)}")
     base = env.unwrapped
+    if hasattr(controller, "wrap_env"):  # a trained agent: its own loop, the residual env's info recorded
+        return _rollout_agent(controller, env, seed, label)
     has_predict = hasattr(controller, "predict")
     policy = _InternalsRecorder(controller) if has_predict else controller
     result = evaluate(policy, env=env, seed=seed)
@@ -197,9 +205,72 @@ def rollout_with_internals(
     )
 
 
+def _rollout_agent(agent: Any, env: Any, seed: int | None, label: str | None) -> Rollout:
+    """One episode of a trained agent (``wrap_env`` + ``predict``); for a residual agent also ``u_base`` and
+    ``u_residual`` from ``info`` and its base controller's internals (``s``, ``s_dot``, ``theta_hat``)."""
+    import gymnasium as gym
+
+    from ..envs.wrappers import ResidualAction
+    from ..sim.metrics import metric_window
+
+    base = env.unwrapped
+    wrapped = agent.wrap_env(env)
+    residual = None
+    e: Any = wrapped
+    while isinstance(e, gym.Wrapper):
+        if isinstance(e, ResidualAction):
+            residual = e
+            break
+        e = e.env
+    obs, _ = wrapped.reset(seed=seed)
+    commands: dict[str, list[np.ndarray]] = {"u_base": [], "u_residual": []}
+    names = [] if residual is None else [n for n in INTERNALS if _has_property(residual.base_controller, n)]
+    raw: dict[str, list[np.ndarray]] = {n: [] for n in names}
+
+    def record() -> None:
+        for n in names:
+            raw[n].append(np.array(getattr(residual.base_controller, n), dtype=np.float64))
+
+    record()  # the base controller ran for sample 0 at reset
+    start = True
+    while True:
+        action, _ = agent.predict(obs, episode_start=np.array([start]), deterministic=True)
+        start = False
+        obs, _, terminated, truncated, info = wrapped.step(np.asarray(action).reshape(-1))
+        if "u_residual" in info:
+            commands["u_base"].append(np.asarray(info["u_base"], dtype=np.float64))
+            commands["u_residual"].append(np.asarray(info["u_residual"], dtype=np.float64))
+        if terminated or truncated:
+            break
+        record()
+    internals: dict[str, np.ndarray] = {}
+    rates = {"s": "s_dot", "theta_hat": "theta_hat_dot"}
+    arrays = {n: np.asarray(v) for n, v in raw.items() if len(v)}
+    for n, arr in arrays.items():
+        if INTERNALS[n]:
+            rate = rates.get(n)
+            if rate in arrays:
+                internals[n] = np.concatenate([(arr[0] - base.Ts * arrays[rate][0])[None, :], arr])
+        else:
+            internals[n] = arr
+    return Rollout(
+        result=base.result(),
+        internals=internals,
+        commands={k: np.asarray(v) for k, v in commands.items() if v},
+        plant=base.context,
+        label=policy_label(agent) if label is None else label,
+        Ts=base.Ts,
+        window=metric_window(base.n_steps, base.steps_per_revolution),
+    )
+
+
 def policy_label(controller: Any) -> str:
     """A short title for a policy: its ``name`` with ``gamma`` and ``alpha``, e.g. ``"sosmc, gamma=100, alpha=1"``."""
     name = getattr(controller, "name", type(controller).__name__)
+    if hasattr(controller, "wrap_env"):  # a trained agent: its name, task and base alpha
+        task = "residual" if getattr(controller, "is_residual", False) else "direct"
+        alpha = getattr(controller, "base_alpha", None)
+        return f"agent {name} ({task}{'' if alpha is None else f', base alpha={alpha:g}'})"
     parts = [str(name)]
     if getattr(controller, "gamma", None) is not None and name != "pd":
         parts.append(f"gamma={controller.gamma:g}")
@@ -284,7 +355,9 @@ def plot_episode(
     matplotlib.figure.Figure
     """
     Figure = _import_matplotlib()
+    commands: dict[str, np.ndarray] = {}
     if isinstance(result, Rollout):
+        commands = result.commands
         internals = result.internals if internals is None else internals
         plant = result.plant if plant is None else plant
         window = result.window if window is None else window
@@ -311,7 +384,8 @@ def plot_episode(
 
     has_sliding = "s" in internals or "v" in internals
     has_theta = "theta_hat" in internals
-    rows = 3 + int(has_sliding)
+    has_residual = "u_base" in commands and "u_residual" in commands
+    rows = 3 + int(has_sliding) + int(has_residual)
     fig = Figure(figsize=(12.0, 3.4 * rows + 0.6), layout="constrained")
     gs = fig.add_gridspec(rows, 2)
 
@@ -320,8 +394,14 @@ def plot_episode(
     ax_ur = fig.add_subplot(gs[1, 0])
     _panel_effort(ax_ur, ser, 0, "radial", "N")
     _panel_effort(fig.add_subplot(gs[1, 1], sharex=ax_ur), ser, 1, "rotational", "N m")
+    row = 2
+    if has_residual:
+        for j, (what, unit) in enumerate((("radial", "N"), ("rotational", "N m"))):
+            _panel_residual(fig.add_subplot(gs[row, j], sharex=ax_ur), t, commands, j, what, unit)
+        row += 1
     if has_sliding:
-        _panel_sliding(fig.add_subplot(gs[2, 0], sharex=ax_ur), fig.add_subplot(gs[2, 1], sharex=ax_ur), t, internals)
+        _panel_sliding(fig.add_subplot(gs[row, 0], sharex=ax_ur), fig.add_subplot(gs[row, 1], sharex=ax_ur), t,
+                       internals)  # fmt: skip
     if has_theta:
         _panel_theta(fig.add_subplot(gs[rows - 1, 0], sharex=ax_ur), t, internals["theta_hat"], plant)
         ax_log = fig.add_subplot(gs[rows - 1, 1], sharex=ax_ur)
@@ -435,6 +515,21 @@ def _panel_effort(ax: Any, ser: dict[str, np.ndarray], j: int, what: str, unit: 
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"{'force' if j == 0 else 'torque'} [{unit}]")
     ax.set_title(f"{what} joint: command and motor {'force' if j == 0 else 'torque'}")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+
+
+def _panel_residual(ax: Any, t: np.ndarray, commands: dict[str, np.ndarray], j: int, what: str, unit: str) -> None:
+    """A residual agent's command split: the base controller's ``u_base`` and the agent's ``u_residual``."""
+    ub, ur = commands["u_base"], commands["u_residual"]
+    sym = "F" if j == 0 else "T"
+    tk = t[: len(ub)]
+    ax.step(tk, ub[:, j], where="post", color="C2", lw=1.0, label=f"base controller $u_{{base,{sym}}}$")
+    ax.step(tk, ur[:, j], where="post", color="C1", lw=1.0, label=f"agent's residual $u_{{res,{sym}}}$")
+    ax.axhline(0.0, color="0.3", lw=0.6)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"{'force' if j == 0 else 'torque'} [{unit}]")
+    ax.set_title(f"{what} joint: residual and base command ($u = u_{{base}} + u_{{res}}$)")
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
 

@@ -1,4 +1,4 @@
-"""``sosmc-gym plot``: diagnostic plots of one episode of a reference controller.
+"""``sosmc-gym plot``: diagnostic plots of one episode of a reference controller or a trained agent.
 
 The episode options (:func:`add_episode_arguments`, :func:`episode_from_args`) are shared
 with ``sosmc-gym video``.
@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import sys
 from typing import Any
 
 from ..argtypes import ALPHA, GAMMA, REVOLUTIONS, SEED, TAU_E, TAU_M, float_range, int_range, nonempty_path
@@ -21,6 +22,8 @@ examples:
   sosmc-gym plot                                   # adaptive SOSMC, gamma=100, on the circle
   sosmc-gym plot --policy kelly --out kelly.png
   sosmc-gym plot --policy sosmc --gamma 0 --alpha 0.6 --tau-e 0.005
+  sosmc-gym plot --policy ppo_residual_sosmc       # a shipped agent: its residual and base command too
+  sosmc-gym plot --policy logs/ppo/RTRobotResidual-v0_1/RTRobotResidual-v0.zip   # an RL Zoo model
 """
 
 
@@ -28,7 +31,13 @@ def add_episode_arguments(p: argparse.ArgumentParser, default_policy: str = "sos
     """Options that choose the policy, the plant and the path of one episode."""
     g = p.add_argument_group("episode")
     g.add_argument("--policy", "-p", default=default_policy, metavar="NAME",
-                   help=f"reference controller, one of: {', '.join(sorted(CONTROLLERS))}")
+                   help=f"reference controller, one of: {', '.join(sorted(CONTROLLERS))}; or a trained agent: a "
+                        "shipped agent's name (e.g. ppo_residual_sosmc) or a model file PATH.zip (sosmc-gym "
+                        "train's, or a plain SB3 / RL Zoo model; WARNING: loading a model unpickles it: trusted "
+                        "files only)")  # fmt: skip
+    g.add_argument("--env", default=None, metavar="ID",
+                   help="the registered id a --policy model without sosmc-gym metadata was trained on "
+                        "(default: the task its observation space fits)")
     g.add_argument("--gamma", type=GAMMA, default=None,
                    help="adaptation gain scale, Gamma = gamma diag(10, 1, 1) (default: the controller's own)")
     g.add_argument("--alpha", type=ALPHA, default=1.0,
@@ -53,16 +62,21 @@ def episode_from_args(args: argparse.Namespace) -> tuple[ReferenceController, di
         For an unknown controller or trajectory name (the message lists the valid ones)
         or an invalid number.
     """
-    if args.policy not in CONTROLLERS:
-        raise SosmcError(f"Unknown controller {args.policy!r}. Available: {sorted(CONTROLLERS)}")
     if args.trajectory not in TRAJECTORIES:
         raise SosmcError(f"Unknown trajectory {args.trajectory!r}. Available: {sorted(TRAJECTORIES)}")
-    kwargs: dict[str, Any] = {"alpha": args.alpha}
-    if args.gamma is not None:
-        if args.policy == "pd":
-            raise SosmcError("--gamma does not apply to 'pd' (no adaptation)")
-        kwargs["gamma"] = args.gamma
-    controller = make_controller(args.policy, **kwargs)  # --gamma overrides a name's fixed gamma
+    if args.policy in CONTROLLERS:
+        if getattr(args, "env", None) is not None:
+            raise SosmcError(f"--env names the task of a trained agent's model file, not of {args.policy!r}")
+        kwargs: dict[str, Any] = {"alpha": args.alpha}
+        if args.gamma is not None:
+            if args.policy == "pd":
+                raise SosmcError("--gamma does not apply to 'pd' (no adaptation)")
+            kwargs["gamma"] = args.gamma
+        controller: Any = make_controller(args.policy, **kwargs)  # --gamma overrides a name's fixed gamma
+    else:
+        controller = load_agent_policy(args.policy, getattr(args, "env", None), args.alpha)
+        if args.gamma is not None:
+            raise SosmcError("--gamma does not apply to a trained agent (its base controller keeps its training gain)")
     plant = PlantParams(rigid=args.rigid)
     if args.tau_e is not None:
         plant = plant.with_tau_e(args.tau_e)
@@ -70,6 +84,45 @@ def episode_from_args(args: argparse.Namespace) -> tuple[ReferenceController, di
         plant = plant.with_tau_m(args.tau_m)
     env_kwargs = {"plant": plant, "trajectory": args.trajectory, "n_revolutions": args.revolutions}
     return controller, env_kwargs
+
+
+def load_agent_policy(text: str, env_id: str | None = None, alpha: float = 1.0) -> Any:
+    """The trained agent ``--policy TEXT`` names: a shipped agent's bare name, or a model file.
+
+    A model file with its ``.json`` metadata beside it is loaded with
+    :func:`~sosmc_gym.policies.agents.load_agent`; without metadata (plain SB3, RL Zoo) with
+    :func:`~sosmc_gym.policies.agents.load_sb3_artefact` (the task of its spaces or ``env_id``, its
+    ``vecnormalize.pkl`` applied). ``alpha`` is a residual agent's base-controller estimate scale [1].
+
+    Raises
+    ------
+    SosmcError
+        An unknown name (listing the controllers and shipped agents), a missing file, a file that is not
+        an SB3 model, an unknown ``env_id``: one line.
+    """
+    from pathlib import Path
+
+    from ..policies import agents
+
+    if agents.is_shipped_name(text):
+        if text not in agents.shipped_agent_names():
+            raise SosmcError(f"Unknown controller {text!r}. Available: {sorted(CONTROLLERS)}; nor a shipped agent: "
+                             f"{agents.shipped_agent_names()} (a model file is a path ending in .zip)")
+        if env_id is not None:
+            raise SosmcError(f"--env names the task of a model file without metadata, not of the shipped {text!r}")
+        return agents.load_agent(text, base_alpha=alpha)
+    path = Path(text).expanduser()
+    if not path.is_file():
+        raise SosmcError(f"policy model file not found: {text}")
+    if agents.metadata_path(path).exists():
+        agent = agents.load_agent(path, base_alpha=alpha)
+        if env_id is not None:
+            agents.infer_task(agent.model, path, env_id)
+        return agent
+    agent = agents.load_sb3_artefact(path, env_id, announce=lambda m: print(m, file=sys.stderr))
+    if agent.is_residual:
+        agent.base_alpha = alpha
+    return agent
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -95,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
     if args.error_gain is not None and not args.error_gain > 0:
         raise SosmcError(f"--error-gain must be > 0, got {args.error_gain!r}")
     console = Console(stderr=True)  # stdout keeps only the results
-    busy = console.status(f"simulating {args.policy} and drawing the figure ...")
+    busy = console.status(f"simulating {args.policy} and drawing the figure ...".replace("[", "\\["))
     with busy if console.is_terminal else contextlib.nullcontext():
         ro = rollout_with_internals(controller, seed=args.seed, **env_kwargs)
         path = save_episode_plot(ro, out, dpi=args.dpi, error_gain=args.error_gain)
