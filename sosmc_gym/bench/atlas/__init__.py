@@ -209,7 +209,7 @@ def run_atlas(
     num_threads : int
         numba threads of the vector env (same results for any value).
     progress : bool or callable
-        A tqdm progress bar over the episodes (True), or a callable given the episodes finished.
+        A progress bar over the episodes on stderr (True; rich), or a callable given the episodes finished.
 
     Raises
     ------
@@ -240,30 +240,37 @@ def run_atlas(
     t0 = time.perf_counter()
     contexts = grid_contexts(base, x, y, xs, ys)
     bar = None
-    if progress is True:
-        from tqdm.auto import tqdm
+    if progress is True:  # rich, on stderr, as the leaderboard's
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-        bar = tqdm(total=len(contexts) * len(specs), unit="episode", desc="atlas", dynamic_ncols=True)
-        tick: Callable[[int], None] | None = bar.update
+        columns = (TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TimeElapsedColumn())  # fmt: skip
+        bar = Progress(*columns, console=Console(stderr=True))
+        task = bar.add_task("atlas", total=len(contexts) * len(specs))
+        bar.start()
+
+        def tick(n: int) -> None:
+            bar.advance(task, n)
     else:
-        tick = progress or None
+        tick = progress or None  # type: ignore[assignment]
     maps = []
     try:
         for spec in specs:
             t = time.perf_counter()
             if bar is not None:
-                bar.set_description(f"atlas {spec.label}")
+                bar.update(task, description=f"atlas {spec.label}")
             out: Outcome = simulate_contexts(spec, contexts, batch=batch, num_threads=num_threads, progress=tick)
             shape = (len(ys), len(xs))
             div = out.diverged.reshape(shape)
             if bar is not None:
-                bar.set_description(f"atlas {spec.label}: boundary")
+                bar.update(task, description=f"atlas {spec.label}: boundary")
             edges = bisect_boundary(spec, base, x, y, xs, ys, div, n_bisect, batch=batch, num_threads=num_threads)
             maps.append(PolicyMap(spec, out.rms_r.reshape(shape), out.rms_phi.reshape(shape), div,
                                   out.divergence_time.reshape(shape), edges, time.perf_counter() - t))  # fmt: skip
     finally:
         if bar is not None:
-            bar.close()
+            bar.stop()
     from ..export import provenance_record
 
     meta = {"provenance": provenance_record(), "num_threads": num_threads}

@@ -109,29 +109,36 @@ class Reproduction:
 
 
 class _Progress:
-    def __init__(self, enabled: bool, total: int) -> None:
-        self.bar = None
-        if enabled:
-            from tqdm.auto import tqdm
+    """The run's progress bar on stderr (rich, the leaderboard's style); a no-op when disabled."""
 
-            self.bar = tqdm(total=total, unit="run", desc="reproduce", dynamic_ncols=True, leave=True)
+    def __init__(self, enabled: bool, total: int) -> None:
+        self.bar: Any = None
+        if enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            columns = (TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                       TimeElapsedColumn())  # fmt: skip
+            self.bar = Progress(*columns, console=Console(stderr=True))
+            self.task = self.bar.add_task("reproduce", total=total)
+            self.bar.start()
 
     def add_total(self, n: int) -> None:
         if self.bar is not None:
-            self.bar.total += n
-            self.bar.refresh()
+            total = self.bar.tasks[0].total or 0
+            self.bar.update(self.task, total=total + n)
 
     def update(self, n: int) -> None:
         if self.bar is not None:
-            self.bar.update(n)
+            self.bar.advance(self.task, n)
 
     def set(self, desc: str) -> None:
         if self.bar is not None:
-            self.bar.set_description(desc)
+            self.bar.update(self.task, description=desc)
 
     def close(self) -> None:
         if self.bar is not None:
-            self.bar.close()
+            self.bar.stop()
 
 
 def _strip(row: dict[str, Any], figure: str, source: str) -> dict[str, Any]:
