@@ -88,14 +88,92 @@ if HAVE_NUMBA and "NUMBA_THREADING_LAYER" not in os.environ:  # pragma: no branc
     except ValueError:
         _numba.config.THREADING_LAYER = DEFAULT_THREADING_LAYER
 
+_PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
+_FINGERPRINT: list[str] = []
+
+
+def kernel_sources_fingerprint(root: str | None = None) -> str:
+    """SHA-256 (16 hex digits) of the contents of every module of the package that defines numba kernels.
+
+    Parameters
+    ----------
+    root : str, optional
+        The package directory (default: this package's); every ``.py`` file below it whose text
+        contains ``njit`` counts, by its relative path and its bytes.
+    """
+    import hashlib
+
+    root = root or _PACKAGE_DIR
+    h = hashlib.sha256()
+    for folder, dirs, files in os.walk(root):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        for name in sorted(files):
+            if not name.endswith(".py"):
+                continue
+            path = os.path.join(folder, name)
+            with open(path, "rb") as f:
+                data = f.read()
+            if b"njit" in data:
+                h.update(os.path.relpath(path, root).encode() + b"\0" + data + b"\0")
+    return h.hexdigest()[:16]
+
+
+def _stamp_with_fingerprint(classes: list[Any]) -> bool:
+    """Make numba's cache of the package's kernels stale whenever any kernel module changes.
+
+    numba keys a cached kernel by the modification time and size of *its own* source file only. A kernel
+    that calls (and so inlines) a kernel of another module keeps its cached machine code when only that
+    other module changes: after a ``git pull`` or an edit of ``sim/integrate.py``, ``sim/kernel.py``'s
+    cached ``vector_step`` would still run the old integrator, with the old array layouts (a segmentation
+    fault, seen in this project's development when a packed layout changed under a cached caller). Here the
+    source stamp (``get_source_stamp`` of numba's file-backed cache locators ``classes``) of every kernel
+    whose source file is in this package also holds :func:`kernel_sources_fingerprint`, so a change of any
+    kernel module recompiles all of them once. Other libraries' numba caches are untouched. Written here
+    because numba offers no hook for the stamp; a numba without these classes keeps its own behaviour.
+    Returns whether the stamp was extended.
+    """
+    prefix = _PACKAGE_DIR + os.sep
+    patched = False
+    for cls in classes:
+        stamp = cls.__dict__.get("get_source_stamp")
+        if stamp is None:
+            continue
+        if getattr(stamp, "sosmc_fingerprint", False):
+            patched = True
+            continue
+
+        def get_source_stamp(self: Any, _stamp: Callable[..., Any] = stamp) -> Any:
+            own = _stamp(self)
+            py_file = getattr(self, "_py_file", None)
+            if not isinstance(py_file, str) or not os.path.abspath(py_file).startswith(prefix):
+                return own
+            if not _FINGERPRINT:
+                _FINGERPRINT.append(kernel_sources_fingerprint())
+            return (own, _FINGERPRINT[0])
+
+        get_source_stamp.sosmc_fingerprint = True  # type: ignore[attr-defined]
+        get_source_stamp.__wrapped__ = stamp  # type: ignore[attr-defined]
+        cls.get_source_stamp = get_source_stamp
+        patched = True
+    return patched
+
+
 if HAVE_NUMBA:  # pragma: no branch
     try:
         from numba.core.caching import IndexDataCacheFile as _IndexDataCacheFile
     except ImportError:  # pragma: no cover - another numba layout
         _IndexDataCacheFile = None
     CACHE_INDEX_LOCKED = _IndexDataCacheFile is not None and _lock_cache_index(_IndexDataCacheFile)
+    try:
+        from numba.core import caching as _caching
+
+        _locators = [getattr(_caching, n) for n in ("_SourceFileBackedLocatorMixin", "InTreeCacheLocatorFsAgnostic")
+                     if hasattr(_caching, n)]  # fmt: skip
+    except ImportError:  # pragma: no cover - another numba layout
+        _locators = []
+    CACHE_STAMP_FINGERPRINTED = _stamp_with_fingerprint(_locators)
 else:  # pragma: no cover
-    CACHE_INDEX_LOCKED = False
+    CACHE_INDEX_LOCKED = CACHE_STAMP_FINGERPRINTED = False
 
 
 # ---------------------------------------------------------------------------

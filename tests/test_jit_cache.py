@@ -7,6 +7,7 @@ segmentation faults of concurrent runs); with it both entries are intact.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 
@@ -79,7 +80,6 @@ _LAYER_PROBE = (  # a parallel kernel of its own (not cached): the layer importi
 @pytest.mark.parametrize(("env_value", "expected"), [(None, "workqueue"), ("omp", "omp")])
 def test_the_parallel_path_runs_on_numbas_own_threading_layer(env_value, expected):
     """No second OpenMP runtime beside torch's (it made torch up to 18x slower); a user's choice is kept."""
-    import os
     import subprocess
     import sys
 
@@ -91,3 +91,37 @@ def test_the_parallel_path_runs_on_numbas_own_threading_layer(env_value, expecte
         pytest.skip("numba's omp layer is not available on this machine")
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == expected
+
+
+def test_a_change_of_any_kernel_module_makes_the_package_cache_stale(tmp_path):
+    """The cache stamp of the package's kernels holds the fingerprint of all kernel modules (not only its own)."""
+    from sosmc_gym import _jit
+
+    if not _jit.HAVE_NUMBA:
+        pytest.skip("numba is not installed")
+
+    assert _jit.CACHE_STAMP_FINGERPRINTED
+    root = tmp_path / "pkg"
+    (root / "sim").mkdir(parents=True)
+    (root / "sim" / "a.py").write_text("from .._jit import njit\n")
+    (root / "sim" / "b.py").write_text("x = 1\n")
+    fp = _jit.kernel_sources_fingerprint(str(root))
+    (root / "sim" / "b.py").write_text("x = 2\n")  # not a kernel module: no change
+    assert _jit.kernel_sources_fingerprint(str(root)) == fp
+    (root / "sim" / "a.py").write_text("from .._jit import njit  # edited\n")
+    assert _jit.kernel_sources_fingerprint(str(root)) != fp
+    # the package's kernels (in-tree cache or NUMBA_CACHE_DIR alike) get the fingerprint; other files do not
+    from numba.core.caching import UserProvidedCacheLocator
+
+    from sosmc_gym.sim import kernel
+
+    fn = kernel.reward_terms.py_func
+    ours = UserProvidedCacheLocator(fn, fn.__code__.co_filename).get_source_stamp()
+    assert isinstance(ours, tuple)
+    assert ours[1] == _jit.kernel_sources_fingerprint()
+    alien = tmp_path / "alien.py"
+    alien.write_text("def g():\n    return 1\n")
+    ns: dict = {}
+    exec(compile(alien.read_text(), str(alien), "exec"), ns)
+    stamp = UserProvidedCacheLocator(ns["g"], str(alien)).get_source_stamp()
+    assert not (isinstance(stamp, tuple) and len(stamp) == 2 and stamp[1] == _jit.kernel_sources_fingerprint())
