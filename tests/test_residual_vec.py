@@ -202,7 +202,7 @@ def test_sb3_residual_adapter_equals_dummy_vec_env_with_vec_monitor():
     from sosmc_gym.envs.sb3_vec import make_sb3_residual_vec_env
 
     ctxs = MIXED[:4]
-    ours = make_sb3_residual_vec_env(4, seed=3, context=ctxs)
+    ours = make_sb3_residual_vec_env(4, seed=3, stagger=False, context=ctxs)
     ref = VecMonitor(DummyVecEnv([lambda c=c: _scalar(c) for c in ctxs]))
     ref.seed(3)
     np.testing.assert_array_equal(ours.reset(), ref.reset())
@@ -231,7 +231,7 @@ def test_sb3_adapter_logs_episodes_without_vec_monitor_and_takes_a_training_rewa
 
     from sosmc_gym.envs.sb3_vec import make_sb3_residual_vec_env, sb3_vec_env
 
-    venv = make_sb3_residual_vec_env(8, seed=0, context=Context(n_revolutions=0.25), reward_clip=20.0)
+    venv = make_sb3_residual_vec_env(8, seed=0, stagger=False, context=Context(n_revolutions=0.25), reward_clip=20.0)
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=128, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=512)
     assert len(model.ep_info_buffer) >= 8  # rollout/ep_rew_mean is logged

@@ -406,7 +406,7 @@ def test_sb3_adapter_equals_dummy_vec_env() -> None:
 
     plants = PLANTS[:4]
     kw = {"n_revolutions": 0.25}
-    ours = make_sb3_vec_env(4, seed=3, plant=plants, **kw)
+    ours = make_sb3_vec_env(4, seed=3, stagger=False, plant=plants, **kw)
     ref = DummyVecEnv([lambda p=p: RTRobotEnv(plant=p, **kw) for p in plants])
     ref.seed(3)
     np.testing.assert_array_equal(ours.reset(), ref.reset())

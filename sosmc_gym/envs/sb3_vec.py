@@ -18,6 +18,18 @@ The adapter reports finished episodes as :class:`~stable_baselines3.common.vec_e
 (``infos[i]["episode"] = {"r": return, "l": length, "t": seconds since the start}``), so SB3 logs
 ``rollout/ep_rew_mean`` without a ``VecMonitor`` (``monitor=False`` turns it off, e.g. to wrap one yourself).
 
+Staggered starts (``stagger=True``, the default): every row of a batched env starts its episode at the same
+time, so without care all ``N`` rows stay in phase forever, and a PPO rollout of ``N x k`` samples holds the
+same ``k``-step stretch of the episode ``N`` times (the next rollout the next stretch). PPO then fits one
+stretch per update and forgets the others. The adapter therefore cuts the first episode of row ``i`` after
+reset short, after ``H - floor(i H / N)`` steps (``H``: the row's horizon), as a time limit would (SB3
+bootstraps it from ``terminal_observation``); from then on the rows run evenly spread over the episode and
+every rollout covers all of it. Measured with ``sosmc-gym train`` (PPO, residual task, 64 rows x 50 steps,
+seed 0, evaluations every 100 k steps; ``benchmarks/time_to_target.py``): synchronized rows never got better
+than 0.23 of SOSMC gamma = 100 within 2 M steps, staggered ones reached the goal (90 % below it in both
+DOF) at 1.5 M. A cut episode is not reported as an episode (its ``infos[i]`` has ``terminal_observation``,
+``TimeLimit.truncated`` and ``staggered``, no ``episode`` or end-of-episode metrics).
+
 Install SB3 with ``pip install torch==2.13.0 && pip install stable-baselines3`` (the ``rl``
 extra). Importing this module does not import SB3; building an adapter does.
 """
@@ -56,6 +68,9 @@ def _adapter_class() -> type:
             ``reward_fn(venv, reward, terminated, truncated, info) -> reward``: a training reward computed
             from the batched env's step (``info`` is its vector info, ``final_info`` on ended rows); the
             episode returns are sums of these rewards.
+        stagger : bool
+            Cut each row's first episode after :meth:`reset` short so that the rows run at evenly spread
+            phases of the episode (see the module docstring).
 
         Notes
         -----
@@ -67,7 +82,13 @@ def _adapter_class() -> type:
         adapter was built [s], rounded to 1e-6).
         """
 
-        def __init__(self, venv: Any, monitor: bool = True, reward_fn: Callable[..., np.ndarray] | None = None) -> None:
+        def __init__(
+            self,
+            venv: Any,
+            monitor: bool = True,
+            reward_fn: Callable[..., np.ndarray] | None = None,
+            stagger: bool = True,
+        ) -> None:
             mode = getattr(getattr(venv, "autoreset_mode", None), "value", None)
             if mode != "SameStep":
                 raise ValueError(f"the SB3 adapter needs autoreset_mode='SameStep', got {mode!r}")
@@ -81,6 +102,9 @@ def _adapter_class() -> type:
             self._t_start = time.time()
             self._returns = np.zeros(venv.num_envs)
             self._lengths = np.zeros(venv.num_envs, dtype=np.int64)
+            self.stagger = bool(stagger)
+            self._steps = np.zeros(venv.num_envs, dtype=np.int64)  # steps of the current episode, per row
+            self._cut_at = np.full(venv.num_envs, -1, dtype=np.int64)  # length of a row's cut first episode
 
         # -- the SB3 protocol ------------------------------------------------
         def reset(self) -> np.ndarray:
@@ -89,6 +113,12 @@ def _adapter_class() -> type:
             obs, _ = self.venv.reset(seed=seeds, options=options)
             self._returns[:] = 0.0
             self._lengths[:] = 0
+            self._steps[:] = 0
+            self._cut_at[:] = -1
+            if self.stagger and self.num_envs > 1:
+                horizon = np.array([ctx.n_steps for ctx in self.venv.contexts], dtype=np.int64)
+                self._cut_at = horizon - (np.arange(self.num_envs) * horizon) // self.num_envs
+                self._cut_at[0] = -1  # row 0 runs its whole first episode
             self.reset_infos = [{} for _ in range(self.num_envs)]
             self._reset_seeds()
             self._reset_options()
@@ -130,7 +160,27 @@ def _adapter_class() -> type:
                         self._returns[i] = 0.0
                         self._lengths[i] = 0
                     infos[i] = d
+            self._steps += 1
+            self._steps[dones] = 0
+            self._cut_at[dones] = -1
+            cut = self._steps == self._cut_at
+            if cut.any():
+                obs = self._cut(obs, cut, dones, infos)
             return obs, reward.astype(np.float32), dones, infos
+
+        def _cut(self, obs: np.ndarray, cut: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> np.ndarray:
+            """End the (first) episodes of the rows ``cut`` as a time limit does, and start their next one."""
+            fresh, _ = self.venv.reset(options={"reset_mask": cut})
+            obs = np.array(obs, copy=True)
+            for i in np.flatnonzero(cut):
+                infos[i] = {"terminal_observation": obs[i].copy(), "TimeLimit.truncated": True, "staggered": True}
+                obs[i] = fresh[i]
+            dones[cut] = True
+            self._returns[cut] = 0.0
+            self._lengths[cut] = 0
+            self._steps[cut] = 0
+            self._cut_at[cut] = -1
+            return obs
 
         def close(self) -> None:
             self.venv.close()
@@ -166,7 +216,11 @@ def _adapter_class() -> type:
 
 
 def sb3_vec_env(
-    venv: Any, seed: int | None = None, monitor: bool = True, reward_fn: Callable[..., np.ndarray] | None = None
+    venv: Any,
+    seed: int | None = None,
+    monitor: bool = True,
+    reward_fn: Callable[..., np.ndarray] | None = None,
+    stagger: bool = True,
 ) -> Any:
     """An SB3 ``VecEnv`` view of a batched env built in ``autoreset_mode="SameStep"``.
 
@@ -180,18 +234,22 @@ def sb3_vec_env(
         Report finished episodes in ``infos[i]["episode"]`` (as ``VecMonitor``).
     reward_fn : callable, optional
         A training reward, see :class:`SB3VecEnvAdapter`.
+    stagger : bool
+        Staggered starts of the rows (the module docstring).
 
     Returns
     -------
     stable_baselines3.common.vec_env.VecEnv
     """
-    adapter = _adapter_class()(venv, monitor=monitor, reward_fn=reward_fn)
+    adapter = _adapter_class()(venv, monitor=monitor, reward_fn=reward_fn, stagger=stagger)
     if seed is not None:
         adapter.seed(seed)
     return adapter
 
 
-def make_sb3_vec_env(num_envs: int, seed: int | None = None, monitor: bool = True, **env_kwargs: Any) -> Any:
+def make_sb3_vec_env(
+    num_envs: int, seed: int | None = None, monitor: bool = True, stagger: bool = True, **env_kwargs: Any
+) -> Any:
     """An SB3 ``VecEnv`` of ``num_envs`` RT-robot benchmarks on the native batched kernel.
 
     Parameters
@@ -202,6 +260,8 @@ def make_sb3_vec_env(num_envs: int, seed: int | None = None, monitor: bool = Tru
         Row ``i`` is seeded with ``seed + i`` at the first reset (SB3's ``VecEnv.seed``).
     monitor : bool
         Report finished episodes in ``infos[i]["episode"]`` (as ``VecMonitor``).
+    stagger : bool
+        Staggered starts of the rows (the module docstring).
     **env_kwargs
         Keywords of :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv` (``context``, ``plant``, ``rigid``,
         ``reward_clip``, ...); ``autoreset_mode`` is fixed to ``"SameStep"``.
@@ -213,10 +273,12 @@ def make_sb3_vec_env(num_envs: int, seed: int | None = None, monitor: bool = Tru
     if "autoreset_mode" in env_kwargs:
         raise TypeError("make_sb3_vec_env fixes autoreset_mode='SameStep' (what SB3 expects)")
     venv = RTRobotVectorEnv(num_envs=num_envs, autoreset_mode="SameStep", **env_kwargs)
-    return sb3_vec_env(venv, seed=seed, monitor=monitor)
+    return sb3_vec_env(venv, seed=seed, monitor=monitor, stagger=stagger)
 
 
-def make_sb3_residual_vec_env(num_envs: int, seed: int | None = None, monitor: bool = True, **kwargs: Any) -> Any:
+def make_sb3_residual_vec_env(
+    num_envs: int, seed: int | None = None, monitor: bool = True, stagger: bool = True, **kwargs: Any
+) -> Any:
     """An SB3 ``VecEnv`` of ``num_envs`` residual tasks (``RTRobotResidual-v0``) on the native batched kernel.
 
     Parameters
@@ -227,6 +289,8 @@ def make_sb3_residual_vec_env(num_envs: int, seed: int | None = None, monitor: b
         Row ``i`` is seeded with ``seed + i`` at the first reset.
     monitor : bool
         Report finished episodes in ``infos[i]["episode"]`` (as ``VecMonitor``).
+    stagger : bool
+        Staggered starts of the rows (the module docstring).
     **kwargs
         Keywords of :class:`~sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv` (``base``, ``scale``,
         ``context``, ``context_space``, ``reward_clip``, ...); ``autoreset_mode`` is fixed to ``"SameStep"``.
@@ -236,7 +300,7 @@ def make_sb3_residual_vec_env(num_envs: int, seed: int | None = None, monitor: b
     if "autoreset_mode" in kwargs:
         raise TypeError("make_sb3_residual_vec_env fixes autoreset_mode='SameStep' (what SB3 expects)")
     venv = RTRobotResidualVectorEnv(num_envs=num_envs, autoreset_mode="SameStep", **kwargs)
-    return sb3_vec_env(venv, seed=seed, monitor=monitor)
+    return sb3_vec_env(venv, seed=seed, monitor=monitor, stagger=stagger)
 
 
 def __getattr__(name: str) -> Any:
