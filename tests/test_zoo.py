@@ -131,7 +131,7 @@ def test_zoo_ppo_with_its_default_hyperparameters_learns(tmp_path, env_id):
 def test_zoo_trains_with_the_shipped_files(tmp_path, algo):
     """Each shipped file loads in the Zoo and trains a little on every id (a budget of whole PPO rollouts; SAC and
     TD3 run past learning_starts)."""
-    budget = {"ppo": "3200", "sac": "2400", "td3": "2400"}[algo]  # SAC, TD3: 400 steps past learning_starts
+    budget = {"ppo": "6400", "sac": "2400", "td3": "2400"}[algo]  # PPO: 2 rollouts (losses logged from the 2nd)
     for env_id in ENV_IDS:
         stdout = _zoo_train(tmp_path / env_id, "--algo", algo, "--env", env_id, "-conf", str(hyperparams_path(algo)),
                             "-n", budget)  # fmt: skip
