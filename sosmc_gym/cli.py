@@ -34,6 +34,7 @@ OPTIONAL_DEPENDENCIES: dict[str, str] = {
     "tensorboard": "rl",
     "ray": "ray",
     "pyarrow": "parquet",
+    "optuna": "tune",
 }
 
 #: Exit status of a missing optional dependency.
@@ -50,6 +51,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("sosmc_gym.commands.sweep", "multi-seed x algorithm x configuration RL training on Ray Tune, with CIs"),
     "train": ("sosmc_gym.commands.train", "train a PPO/SAC/TD3 agent (residual on SOSMC/Kelly/PD or direct) on SB3"),
     "atlas": ("sosmc_gym.commands.atlas", "2-D robustness map over two context features: RMS and stability boundary"),
+    "tune": ("sosmc_gym.commands.tune", "tune SOSMC's gains on suite 2.0's train set (Optuna), select on validation"),
 }
 
 

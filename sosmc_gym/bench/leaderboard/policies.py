@@ -17,6 +17,10 @@ The ranked set (:func:`default_policies`):
   frozen), the reference policy residual RL is compared with; its feedforward belongs to the
   nominal circle, so on other paths and plants it shows what a frozen ILC is worth there (its
   SOSMC keeps the estimate it learned: a frozen policy, it ignores the scenario's ``theta_hat0``);
+- the tuned reference controllers (:data:`TUNED_POLICIES`, ``include_tuned``): "SOSMC tuned" and "modified
+  SOSMC tuned", the gains of :mod:`sosmc_gym.bench.tuning`'s shipped records (tuned on suite 2.0's ``train``,
+  selected on ``validation``, as the agents are; their exposure is declared so), built like the other
+  reference controllers (their kwargs hold the gains as plain floats: :func:`reference_kwargs`);
 - optionally (``include_ilc_relearn``, ``--ilc-relearn``) a yardstick that is not a one-shot
   policy: the ILC re-learned on each scenario's own task (another noise seed,
   :meth:`~sosmc_gym.policies.ilc.ILCPolicy.learn`'s default number of trials) before it is evaluated,
@@ -82,6 +86,13 @@ REFERENCE_POLICIES: tuple[tuple[str, str, dict[str, float]], ...] = (
     ("computed-torque PD", "pd", {}),
 )
 
+#: The tuned reference controllers: (label, controller name); their gains are the shipped tuning records'
+#: (:func:`sosmc_gym.bench.tuning.shipped_record`).
+TUNED_POLICIES: tuple[tuple[str, str], ...] = (
+    ("SOSMC tuned", "sosmc"),
+    ("modified SOSMC tuned", "sosmc_modified"),
+)
+
 #: Kinds of :class:`PolicySpec`.
 KINDS = ("reference", "ilc", "ilc_shipped", "agent", "callable", "sb3")
 
@@ -144,7 +155,7 @@ class PolicySpec:
         if self.kind == "reference":
             from ...controllers import make_controller
 
-            kw = dict(self.kwargs)
+            kw = reference_kwargs(self)
             return make_controller(self.target, alpha=1.0 if alpha is None else alpha, theta_hat0=theta_hat0, **kw)
         if self.kind == "ilc":
             return _build_ilc(scenario)
@@ -173,6 +184,48 @@ class PolicySpec:
 def reference_specs() -> list[PolicySpec]:
     """The reference controllers of :data:`REFERENCE_POLICIES`."""
     return [PolicySpec(label, "reference", name, tuple(sorted(kw.items()))) for label, name, kw in REFERENCE_POLICIES]
+
+
+def reference_kwargs(spec: PolicySpec) -> dict[str, Any]:
+    """:func:`~sosmc_gym.controllers.make_controller` keyword arguments of a reference spec: its ``kwargs``, with
+    gain fields given as plain floats (``K_p=(r, phi)``, ...: a tuned controller) made one ``GainParams``."""
+    from ..tuning.space import controller_kwargs
+
+    return controller_kwargs(dict(spec.kwargs))
+
+
+def tuned_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
+    """The tuned reference controllers of :data:`TUNED_POLICIES` (their shipped records' chosen gains), and skip
+    records for those whose record cannot be read."""
+    from ..tuning import chosen_kwargs, shipped_record
+
+    specs, skipped = [], []
+    for label, name in TUNED_POLICIES:
+        try:
+            kw = chosen_kwargs(shipped_record(name))
+        except (SosmcError, OSError) as exc:
+            skipped.append({"label": label, "reason": f"{type(exc).__name__}: {exc}"})
+            continue
+        specs.append(PolicySpec(label, "reference", name, tuple(sorted(kw.items()))))
+    return specs, skipped
+
+
+def reference_exposure(spec: PolicySpec) -> dict[str, list[str]] | None:
+    """The declared exposure (``trained_on``, ``selected_on``) of a tuned reference controller; None for the
+    others (nothing learned). A spec is the tuned one when its label, controller and gains are a shipped
+    record's."""
+    if spec.kind != "reference" or spec.label not in dict(TUNED_POLICIES):
+        return None
+    from ..tuning import shipped_record
+
+    try:
+        record = shipped_record(spec.target)
+    except (SosmcError, OSError):
+        return None
+    if record.get("label") != spec.label:
+        return None
+    decl = record.get("exposure") or {}
+    return {"trained_on": list(decl.get("trained_on", [])), "selected_on": list(decl.get("selected_on", []))}
 
 
 def _module_available(name: str) -> bool:
@@ -381,14 +434,21 @@ def shipped_agent_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
 
 
 def default_policies(
-    include_agents: bool = True, include_ilc: bool = True, include_ilc_relearn: bool = False
+    include_agents: bool = True, include_ilc: bool = True, include_ilc_relearn: bool = False,
+    include_tuned: bool = True,
 ) -> tuple[list[PolicySpec], list[dict[str, str]]]:
-    """The ranked set: reference controllers, the shipped ILC, shipped agents; plus the skip records.
+    """The ranked set: reference controllers, the tuned ones, the shipped ILC, shipped agents; plus the skip
+    records.
 
-    ``include_ilc_relearn`` adds the ILC re-learned on every scenario (a yardstick, not one-shot).
+    ``include_ilc_relearn`` adds the ILC re-learned on every scenario (a yardstick, not one-shot);
+    ``include_tuned`` the tuned reference controllers (:func:`tuned_specs`).
     """
     specs = reference_specs()
     skipped: list[dict[str, str]] = []
+    if include_tuned:
+        extra, why = tuned_specs()
+        specs += extra
+        skipped += why
     if include_ilc:
         extra, why = shipped_ilc_specs()
         specs += extra
@@ -567,16 +627,20 @@ __all__ = [
     "REFERENCE_LABEL",
     "REFERENCE_POLICIES",
     "SHIPPED_ILC",
+    "TUNED_POLICIES",
     "PolicySpec",
     "cached_agent",
     "default_policies",
     "ilc_specs",
     "load_sb3_model",
     "parse_user_policy",
+    "reference_exposure",
+    "reference_kwargs",
     "reference_specs",
     "resolve_callable",
     "shipped_agent_specs",
     "shipped_ilc_specs",
     "single_thread_torch",
+    "tuned_specs",
     "spec_agent",
 ]

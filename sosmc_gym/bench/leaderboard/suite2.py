@@ -26,7 +26,7 @@ from typing import Any
 from ...errors import SosmcError
 from ..suite2 import scoring
 from ..suite2.sets import SUITE2_VERSION, TEST_SETS, TRACK_DESCRIPTIONS, TRACKS, distributions, get_set, get_track
-from .policies import REFERENCE_LABEL, PolicySpec, reference_specs
+from .policies import REFERENCE_LABEL, PolicySpec, reference_exposure, reference_kwargs, reference_specs
 
 #: Default wall-clock limit of one policy on one set (one draw for the re-learned ILC) [s].
 DEFAULT_SET_TIMEOUT = 600.0
@@ -56,12 +56,17 @@ class Leaderboard2:
 def policy_exposure(spec: PolicySpec) -> dict[str, Any]:
     """What ``spec`` declares it trained and was selected on, and which test sets that touches.
 
-    ``status``: ``"none"`` (a reference controller: nothing learned), ``"repeat"`` (the re-learned ILC:
+    ``status``: ``"none"`` (a reference controller with fixed gains: nothing learned; a tuned one declares its
+    tuning, :func:`~sosmc_gym.bench.leaderboard.policies.reference_exposure`), ``"repeat"`` (the re-learned ILC:
     it learns on the very draw, the repeat track's protocol), ``"declared"`` (the metadata's
     :data:`EXPOSURE_KEY`), or ``"unknown"`` (no declaration: marked "exposure unknown", ranked).
     """
     if spec.kind == "reference":
-        return {"status": "none", "trained_on": [], "selected_on": [], "touches": []}
+        tuned = reference_exposure(spec)
+        if tuned is None:
+            return {"status": "none", "trained_on": [], "selected_on": [], "touches": []}
+        touches = sorted({x for x in tuned["trained_on"] + tuned["selected_on"] if x in TEST_SETS})
+        return {"status": "declared", **tuned, "touches": touches}
     if spec.kind == "ilc":
         return {"status": "repeat", "trained_on": ["each scored draw (repeated trials)"], "selected_on": [],
                 "touches": []}  # fmt: skip
@@ -124,7 +129,7 @@ def run_task(spec: PolicySpec, set_name: str, first: int, contexts: list[Any], s
     try:
         if spec.kind == "reference":
             stage = "episode"
-            results = batch.run_controller_batch(spec.target, dict(spec.kwargs), contexts, seeds)
+            results = batch.run_controller_batch(spec.target, reference_kwargs(spec), contexts, seeds)
         elif spec.kind == "ilc_shipped":
             from ...policies.agents import shipped_file
             from ...policies.ilc import ILCPolicy
