@@ -81,9 +81,11 @@ def test_time_limit_changes_no_episode(env_id, diverge):
         assert (r1, te1, tr1, why1) == (r2, te2, tr2, why2)
     *_, (_, _, te, tr, _) = got
     if diverge:
-        assert te and not tr and len(got) < 400
+        assert (te, tr) == (True, False)
+        assert len(got) < 400
     else:
-        assert tr and not te and len(got) == 400  # the env's own truncation and the TimeLimit: the same step
+        assert (te, tr) == (False, True)
+        assert len(got) == 400  # the env's own truncation and the TimeLimit: the same step
 
 
 def test_shorter_and_longer_horizons_through_gym_make():
@@ -92,7 +94,8 @@ def test_shorter_and_longer_horizons_through_gym_make():
     assert len(_rollout(gym.make("RTRobot-v0", n_revolutions=1.0), hold)) == 200
     hold = _policy("RTRobot-v0", False)
     long = _rollout(gym.make("RTRobot-v0", n_revolutions=3.0, max_episode_steps=600), hold)
-    assert len(long) == 600 and long[-1][3]
+    assert len(long) == 600
+    assert long[-1][3]
     hold = _policy("RTRobot-v0", False)
     assert len(_rollout(gym.make("RTRobot-v0", n_revolutions=3.0, max_episode_steps=-1), hold)) == 600
 
@@ -103,7 +106,8 @@ def test_time_aware_observation_works(env_id):
     n = gym.make(env_id).observation_space.shape[0]
     assert env.observation_space.shape == (n + 1,)
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (n + 1,) and obs[-1] == 0
+    assert obs.shape == (n + 1,)
+    assert obs[-1] == 0
     for k in range(1, 4):
         obs, *_ = env.step(np.zeros(2, dtype=np.float32))
         assert obs[-1] == k

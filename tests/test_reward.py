@@ -14,10 +14,9 @@ from __future__ import annotations
 
 import math
 
+import gymnasium as gym
 import numpy as np
 import pytest
-
-import gymnasium as gym
 
 import sosmc_gym  # noqa: F401  (registers the ids)
 from sosmc_gym.envs.env import RTRobotEnv

@@ -59,14 +59,16 @@ def test_files_parse_and_name_valid_ids_keys_and_values(algo):
     for env_id, entry in conf.items():
         assert env_id in gym.registry
         assert entry["policy"] == "MlpPolicy"
-        assert isinstance(entry["n_envs"], int) and entry["n_envs"] >= 1
+        assert isinstance(entry["n_envs"], int)
+        assert entry["n_envs"] >= 1
         assert float(entry["n_timesteps"]) >= 1e5
         model = {k: v for k, v in entry.items() if k not in ZOO_KEYS}
         for key, value in model.items():
             assert key in MODEL_PARAMETERS[algo], f"{algo} {env_id}: {key} is not a {algo} argument"
             assert value in MODEL_PARAMETERS[algo][key], f"{algo} {env_id}: {key}={value!r}"
         if "noise_std" in entry:
-            assert algo != "ppo" and entry["noise_type"] == "normal"
+            assert algo != "ppo"
+            assert entry["noise_type"] == "normal"
             assert entry["noise_std"] in MODEL_PARAMETERS[algo]["action_noise_std"]
         assert _policy_kwargs(entry["policy_kwargs"]) in MODEL_PARAMETERS[algo]["policy_kwargs"]
         env = gym.make(env_id, **entry["env_kwargs"])  # the env_kwargs are the env's own arguments
@@ -121,7 +123,8 @@ def test_zoo_ppo_with_its_default_hyperparameters_learns(tmp_path, env_id):
     print(env_id, "ep_rew_mean", rew, "ep_len_mean", _logged(stdout, "ep_len_mean"),
           "value_loss", _logged(stdout, "value_loss"))  # fmt: skip
     assert len(rew) == 5
-    assert len(losses) >= 12 and all(math.isfinite(v) for v in losses)
+    assert len(losses) >= 12
+    assert all(math.isfinite(v) for v in losses)
     assert all(math.isfinite(v) for v in rew)
     assert rew[-1] > rew[0], rew
 
@@ -136,4 +139,5 @@ def test_zoo_trains_with_the_shipped_files(tmp_path, algo):
         stdout = _zoo_train(tmp_path / env_id, "--algo", algo, "--env", env_id, "-conf", str(hyperparams_path(algo)),
                             "-n", budget)  # fmt: skip
         losses = [v for key in ("value_loss", "actor_loss", "critic_loss") for v in _logged(stdout, key)]
-        assert losses and all(math.isfinite(v) for v in losses), (env_id, stdout[-2000:])
+        assert losses, (env_id, stdout[-2000:])
+        assert all(math.isfinite(v) for v in losses), (env_id, losses)

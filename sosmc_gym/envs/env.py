@@ -186,7 +186,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
     | rtol | float | 5e-05 | - | integrator relative tolerance |
     | atol | float | 1e-08 | SI | integrator absolute tolerance |
     | reward_length_scale | float | 0.0001 | m | length scale of the tracking reward |
-    | reward_clip | float or None | None | - | cap of the per-step tracking cost (None: ``W`` for the log reward, none for the quadratic) |
+    | reward_clip | float or None | None | - | cap of the per-step tracking cost (None: log ``W``, quadratic none) |
     | control_cost_weight | float | 0.0 | - | weight of ``|a|^2`` |
     | render_mode | str or None | None | - | see ``metadata["render_modes"]`` |
     | context | Context or None | None | - | the whole task (a :class:`~sosmc_gym.sim.context.Context`) |

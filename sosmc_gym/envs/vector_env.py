@@ -109,7 +109,8 @@ class RTRobotVectorEnv(VectorEnv):
     the boolean mask of the rows that have it. Every row: ``t`` [s], ``k``, ``q_d``, ``qbar``
     [m, rad], ``u``, ``f`` [N, N m], ``n_rhs_evals``, ``diverged``; rows that stepped (not
     reset): ``reward/tracking_r``, ``reward/tracking_phi``, ``reward/tracking``,
-    ``reward/control``, ``reward/divergence`` (the divergence penalty with the row's own horizon); rows whose episode ended: ``rms_r``, ``rms_phi`` [m] and
+    ``reward/control``, ``reward/divergence`` (the divergence penalty with the row's own horizon); rows whose
+    episode ended: ``rms_r``, ``rms_phi`` [m] and
     ``divergence_time`` [s] (NaN where the scalar env reports None: diverged, or not
     diverged respectively), ``reason`` (str) and ``episode_n_rhs_evals``. The scalar env's
     time series (:meth:`RTRobotEnv.result`) are not recorded here.

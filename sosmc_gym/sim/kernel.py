@@ -542,7 +542,8 @@ def step_single(
     (:func:`limit_action_into`); the plant is integrated from ``t_k = k Ts`` (:func:`bs32_zoh_into`);
     the new state, errors, command and measurement are written into row ``k`` of the history, and
     the observation uses the measurement of sample ``max(k - delay, 0)``; the reward terms come from
-    :func:`reward_terms` and :func:`divergence_cost`. The arrays come packed (few arguments: numba's call overhead grows with them).
+    :func:`reward_terms` and :func:`divergence_cost`. The arrays come packed (few arguments: numba's call
+    overhead grows with them).
 
     Parameters
     ----------
@@ -729,7 +730,8 @@ def vector_step(
     Rows with ``autoreset[i]`` are reset (Gymnasium's next-step autoreset: their action is
     ignored, their reward is 0); the others get ``u = clip(a, -1, 1) u_max`` (their own ``u_max``,
     :func:`limit_action_into`), one sample of the integrator and the reward terms of
-    :func:`reward_terms` and :func:`divergence_cost` (with the row's horizon). Rows without friction and disturbance are integrated ``LANES`` at a time
+    :func:`reward_terms` and :func:`divergence_cost` (with the row's horizon). Rows without friction and
+    disturbance are integrated ``LANES`` at a time
     (:func:`~sosmc_gym.sim.integrate.bs32_zoh_rows`), the others one by one
     (:func:`~sosmc_gym.sim.integrate.bs32_zoh_coeffs`); both run the scalar env's arithmetic.
 
