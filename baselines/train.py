@@ -258,6 +258,41 @@ class _Evaluator:
         return out
 
 
+def progress_callback(total: int) -> Any:
+    """An SB3 callback drawing a rich progress bar (stderr) over ``total`` training steps.
+
+    SB3's own ``progress_bar=True`` needs tqdm as well as rich; the package draws every bar with rich only.
+    """
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class RichProgress(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                                TimeRemainingColumn(), console=Console(stderr=True))  # fmt: skip
+            self.task = self.bar.add_task("train", total=total)
+            self.start = int(self.num_timesteps)
+            self.bar.start()
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.task, completed=int(self.num_timesteps) - self.start)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.update(self.task, completed=int(self.num_timesteps) - self.start)
+            self.bar.stop()
+
+    return RichProgress()
+
+
 def build_callbacks(args: argparse.Namespace, out: Path, metadata: dict[str, Any]) -> list[Any]:
     """Checkpointing and periodic benchmark evaluation with best-model selection."""
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
@@ -664,8 +699,9 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
     start = 0 if reset else int(model.num_timesteps)
     callbacks = build_callbacks(args, out, metadata)
     t0 = time.time()
-    model.learn(total_timesteps=remaining, callback=callbacks, progress_bar=not args.no_progress,
-                reset_num_timesteps=reset, tb_log_name=name)
+    if not args.no_progress:
+        callbacks = [*callbacks, progress_callback(rounded)]
+    model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=reset, tb_log_name=name)
     wall = time.time() - t0
     venv.close()
     metadata["timesteps"] = int(model.num_timesteps)
@@ -707,7 +743,8 @@ def timesteps_per_collection(algo: str, n_envs: int, model_kw: dict[str, Any]) -
 
 
 def collection_text(algo: str, n_envs: int, model_kw: dict[str, Any]) -> str:
-    """``"rollouts of 64 envs x 50 steps"`` or ``"1 env x train_freq 1"``: the unit of :func:`timesteps_per_collection`."""
+    """``"rollouts of 64 envs x 50 steps"`` or ``"1 env x train_freq 1"``: the unit of
+    :func:`timesteps_per_collection`."""
     if algo == "ppo":
         return f"rollouts of {n_envs} envs x n_steps {int(model_kw.get('n_steps', 2048))}"
     return f"{n_envs} envs x train_freq {model_kw.get('train_freq', 1)}"
