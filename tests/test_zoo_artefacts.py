@@ -30,12 +30,12 @@ from sosmc_gym.policies import agents
 MEAN, VAR = 0.5, 4.0  # the statistics written into the saved VecNormalize: o' = (o - 0.5) / 2
 
 
-def save_zoo_way(log: os.PathLike, env_id: str, normalize: bool = True) -> str:
+def save_zoo_way(log: os.PathLike, env_id: str, normalize: bool = True, wrapper_class=None, run: int = 1) -> str:
     """An untrained PPO on ``env_id`` saved in the RL Zoo's layout; returns the model's path."""
-    save_path = os.path.join(log, "ppo", f"{env_id}_1")
+    save_path = os.path.join(log, "ppo", f"{env_id}_{run}")
     params_path = os.path.join(save_path, env_id)
     os.makedirs(params_path, exist_ok=True)
-    venv = make_vec_env(env_id, n_envs=1, seed=0)
+    venv = make_vec_env(env_id, n_envs=1, seed=0, wrapper_class=wrapper_class)
     if normalize:
         venv = VecNormalize(venv, gamma=0.99)
         venv.obs_rms.mean[:] = MEAN
@@ -73,7 +73,9 @@ def test_the_task_comes_from_the_observation_space(zoo):
 def test_the_statistics_normalize_what_the_network_sees(zoo):
     agent = agents.load_sb3_artefact(zoo["residual"])
     norm = agent.obs_normalization
-    assert norm is not None and np.allclose(norm.mean, MEAN) and np.allclose(norm.var, VAR)
+    assert norm is not None
+    assert np.allclose(norm.mean, MEAN)
+    assert np.allclose(norm.var, VAR)
     obs = np.linspace(-9.0, 9.0, 26, dtype=np.float32)
     assert np.allclose(norm(obs), (obs - MEAN) / np.sqrt(VAR + norm.epsilon), atol=1e-6)
     assert np.all(norm(np.full(26, 1e3)) == norm.clip_obs)  # clipped as VecNormalize clips
@@ -82,8 +84,10 @@ def test_the_statistics_normalize_what_the_network_sees(zoo):
 def test_a_zoo_model_is_ranked_with_its_statistics_applied(zoo, monkeypatch):
     said = []
     spec = P.parse_user_policy(zoo["residual"], announce=said.append)
-    assert spec.kind == "sb3" and dict(spec.kwargs) == {"env_id": "RTRobotResidual-v0"}
-    assert len(said) == 1 and said[0].startswith("applying VecNormalize statistics from ")
+    assert spec.kind == "sb3"
+    assert dict(spec.kwargs) == {"env_id": "RTRobotResidual-v0"}
+    assert len(said) == 1
+    assert said[0].startswith("applying VecNormalize statistics from ")
     agent = P.spec_agent(spec)  # the object the in-process run uses
     seen = []
     predict = agent.model.predict
@@ -96,7 +100,8 @@ def test_a_zoo_model_is_ranked_with_its_statistics_applied(zoo, monkeypatch):
     ref = [s for s in P.reference_specs() if s.label == P.REFERENCE_LABEL]
     lb = run_suite2([*ref, spec], sets=["nominal"], jobs=1)
     rank = {r["policy"]: r for r in lb.report["tracks"]["nominal"]["ranking"]}
-    assert spec.label in rank and rank[spec.label]["n_failed"] == 0
+    assert spec.label in rank
+    assert rank[spec.label]["n_failed"] == 0
     runs = next(p for p in lb.report["policies"] if p["label"] == spec.label)["sets"]["nominal"]["runs"]
     assert all(not r["error"] and not r["diverged"] for r in runs)
     # the first observation the network saw is the residual env's, normalized by the saved statistics
@@ -110,12 +115,28 @@ def test_a_zoo_model_is_ranked_with_its_statistics_applied(zoo, monkeypatch):
 
 def test_a_direct_zoo_model_runs_on_the_envs_own_observations(zoo):
     spec = P.parse_user_policy(zoo["direct"])
-    assert spec.kind == "sb3" and dict(spec.kwargs)["env_id"] in ("RTRobot-v0", "RTRobotRigid-v0")
+    assert spec.kind == "sb3"
+    assert dict(spec.kwargs)["env_id"] in ("RTRobot-v0", "RTRobotRigid-v0")
     ref = [s for s in P.reference_specs() if s.label == P.REFERENCE_LABEL]
     lb = run_suite2([*ref, spec], sets=["nominal"], jobs=1)
     assert spec.label in [r["policy"] for r in lb.report["tracks"]["nominal"]["ranking"]]
     runs = next(p for p in lb.report["policies"] if p["label"] == spec.label)["sets"]["nominal"]["runs"]
     assert all(not r["error"] for r in runs)  # it ran (an untrained direct policy may well diverge)
+
+
+def test_a_direct_zoo_model_on_scaled_observations_gets_them(zoo):
+    """The Zoo's files train the direct ids through ``env_wrapper: ScaledObservation`` (17 features)."""
+    from sosmc_gym.envs.wrappers import ScaledObservation
+
+    path = save_zoo_way(zoo["log"], "RTRobot-v0", normalize=False, wrapper_class=ScaledObservation, run=2)
+    agent = agents.load_sb3_artefact(path)
+    assert agent.wrappers == {"residual": None, "observation": "scaled"}
+    assert agent.model.observation_space.shape == (17,)
+    spec = P.parse_user_policy(path, env_id="RTRobot-v0")  # --env of the bare id accepts its scaled variant
+    lb = run_suite2([*[s for s in P.reference_specs() if s.label == P.REFERENCE_LABEL], spec], sets=["nominal"],
+                    jobs=1)  # fmt: skip
+    runs = next(p for p in lb.report["policies"] if p["label"] == spec.label)["sets"]["nominal"]["runs"]
+    assert all(not r["error"] for r in runs)
 
 
 def test_env_option_must_fit_the_model(zoo):
@@ -143,14 +164,17 @@ def test_cli_refuses_bad_env_and_foreign_models_up_front(zoo, tmp_path, capsys):
             "--out", out]  # fmt: skip
     assert main([*base, "--policy", zoo["residual"], "--env", "CartPole-v1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "'CartPole-v1'" in err[0] and "RTRobotResidual-v0" in err[0]
+    assert len(err) == 1
+    assert "'CartPole-v1'" in err[0]
+    assert "RTRobotResidual-v0" in err[0]
     venv = make_vec_env(lambda: gym.make("Pendulum-v1"), n_envs=1)
     foreign = tmp_path / "pendulum.zip"
     PPO("MlpPolicy", venv, n_steps=64, batch_size=32, device="cpu").save(foreign)
     venv.close()
     assert main([*base, "--policy", str(foreign)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "fit no env of this package" in err[0]
+    assert len(err) == 1
+    assert "fit no env of this package" in err[0]
     assert not (tmp_path / "lb").exists()
 
 

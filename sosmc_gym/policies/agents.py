@@ -581,7 +581,6 @@ def _one_line(exc: BaseException) -> str:
 def _check_spaces(model: Any, metadata: dict[str, Any], source: str | Path) -> None:
     """The model's observation and action shapes must be the ones of its task's wrapped env."""
     from ..envs.wrappers import N_RESIDUAL_OBS, SCALED_OBS_NAMES
-
     from ..sim.kernel import N_OBS
 
     residual = metadata["wrappers"]["residual"] is not None
@@ -842,6 +841,24 @@ def env_task(env_id: str) -> tuple[dict[str, Any], tuple[int, ...], tuple[int, .
     return wrappers, obs_shape, act_shape
 
 
+def task_variants(env_id: str) -> list[tuple[dict[str, Any], tuple[int, ...], tuple[int, ...]]]:
+    """The tasks a model of ``env_id`` may act in: :func:`env_task`'s, and for a direct id with its own
+    observations also the scaled observation (:class:`~sosmc_gym.envs.wrappers.ScaledObservation`, what the
+    package's direct agents and its RL Zoo files, ``env_wrapper``, train on)."""
+    from ..envs.wrappers import ScaledObservation
+
+    wrappers, obs, act = env_task(env_id)
+    out = [(wrappers, obs, act)]
+    if wrappers == {"residual": None, "observation": "raw"}:
+        env = ScaledObservation(gym.make(env_id, disable_env_checker=True))
+        try:
+            out.append(({"residual": None, "observation": "scaled"}, tuple(env.observation_space.shape or ()),
+                        tuple(env.action_space.shape or ())))  # fmt: skip
+        finally:
+            env.close()
+    return out
+
+
 def _task_text(wrappers: dict[str, Any]) -> str:
     res = wrappers.get("residual")
     if res is None:
@@ -865,21 +882,23 @@ def infer_task(model: Any, source: str | Path, env_id: str | None = None) -> tup
     got_obs = tuple(getattr(getattr(model, "observation_space", None), "shape", None) or ())
     got_act = tuple(getattr(getattr(model, "action_space", None), "shape", None) or ())
     if env_id is not None:
-        wrappers, obs, act = env_task(env_id)
-        if (obs, act) != (got_obs, got_act):
-            raise SosmcError(f"{source}: the model's spaces (observation {got_obs}, action {got_act}) are not "
-                             f"those of {env_id} (observation {obs}, action {act}): trained on another env?")
-        return env_id, wrappers
+        variants = task_variants(env_id)
+        for wrappers, obs, act in variants:
+            if (obs, act) == (got_obs, got_act):
+                return env_id, wrappers
+        want = " or ".join(f"observation {obs}, action {act}" for _, obs, act in variants)
+        raise SosmcError(f"{source}: the model's spaces (observation {got_obs}, action {got_act}) are not "
+                         f"those of {env_id} ({want}): trained on another env?")
     tasks: dict[str, list[str]] = {}
     found: dict[str, dict[str, Any]] = {}
     shapes = []
     for eid in rtrobot_env_ids():
-        wrappers, obs, act = env_task(eid)
-        shapes.append(f"{eid} {obs}")
-        if (obs, act) == (got_obs, got_act):
-            key = json.dumps(wrappers, sort_keys=True)
-            tasks.setdefault(key, []).append(eid)
-            found[key] = wrappers
+        for wrappers, obs, act in task_variants(eid):
+            shapes.append(f"{eid} {obs}")
+            if (obs, act) == (got_obs, got_act):
+                key = json.dumps(wrappers, sort_keys=True)
+                tasks.setdefault(key, []).append(eid)
+                found[key] = wrappers
     if not tasks:
         raise SosmcError(f"{source}: the model's spaces (observation {got_obs}, action {got_act}) fit no env of "
                          f"this package (observations: {', '.join(shapes)}; actions (2,))")
