@@ -38,7 +38,8 @@ def test_a_fresh_cache_announces_a_warm_one_does_not(tmp_path):
     assert first.returncode == 0, first.stderr
     notice = _jit.COMPILE_NOTICE.format(dir=tmp_path)
     assert first.stderr.count(notice) == 1  # once, on stderr
-    assert notice not in first.stdout and "ran" in first.stdout
+    assert notice not in first.stdout
+    assert "ran" in first.stdout
     second = _run(tmp_path)  # the kernel is in numba's cache now: nothing compiles
     assert second.returncode == 0, second.stderr
     assert "compiling the simulation kernels" not in second.stderr
@@ -47,7 +48,8 @@ def test_a_fresh_cache_announces_a_warm_one_does_not(tmp_path):
 def test_the_marker_silences_it(tmp_path):
     code = "from sosmc_gym import _jit; _jit.mark_compiled(); print(_jit.kernels_cached())"
     marked = _run(tmp_path, code)
-    assert marked.returncode == 0 and marked.stdout.strip() == "True", marked.stderr
+    assert marked.returncode == 0, marked.stderr
+    assert marked.stdout.strip() == "True", marked.stderr
     assert any(p.name.startswith("sosmc_gym-kernels-") for p in tmp_path.iterdir())
     run = _run(tmp_path)  # compiles (a fresh numba cache), but this installation was warmed up here before
     assert run.returncode == 0, run.stderr
@@ -57,9 +59,11 @@ def test_the_marker_silences_it(tmp_path):
 def test_the_marker_is_keyed_by_version_and_machine(tmp_path, monkeypatch):
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     path = _jit.compile_marker()
-    assert path is not None and os.path.dirname(path) == str(tmp_path)
+    assert path is not None
+    assert os.path.dirname(path) == str(tmp_path)
     assert not _jit.kernels_cached()
     _jit.mark_compiled()
     assert _jit.kernels_cached()
     monkeypatch.setattr(_jit, "_cpu_key", lambda: "another cpu")
-    assert _jit.compile_marker() != path and not _jit.kernels_cached()
+    assert _jit.compile_marker() != path
+    assert not _jit.kernels_cached()

@@ -44,7 +44,8 @@ def test_a_residual_agents_rollout_has_its_commands(zoo_model):
                                                       -np.asarray(ro.plant.u_max), np.asarray(ro.plant.u_max)),
                        rtol=1e-5, atol=1e-3)  # the env's action is float32
     assert np.all(np.abs(ro.commands["u_residual"]) <= np.array([10.0, 20.0]) + 1e-12)  # the residual bound
-    assert "theta_hat" in ro.internals and len(ro.internals["theta_hat"]) == n + 1
+    assert "theta_hat" in ro.internals
+    assert len(ro.internals["theta_hat"]) == n + 1
     fig = plot_episode(ro)
     assert sum("residual and base command" in t for t in _titles(fig)) == 2  # one per joint
     controller_fig = plot_episode(rollout_with_internals(make_controller("sosmc"), seed=0))
@@ -54,9 +55,11 @@ def test_a_residual_agents_rollout_has_its_commands(zoo_model):
 def test_plot_cli_draws_a_trained_agent(zoo_model, tmp_path, capsys):
     out = tmp_path / "agent.png"
     assert main(["plot", "--policy", str(zoo_model), "--out", str(out)]) == 0
-    assert out.is_file() and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert out.is_file()
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = capsys.readouterr().out
-    assert "agent RTRobotResidual-v0 (residual" in text and f"wrote {out}" in text
+    assert "agent RTRobotResidual-v0 (residual" in text
+    assert f"wrote {out}" in text
     shipped = tmp_path / "shipped.png"
     assert main(["plot", "--policy", "ppo_residual_sosmc", "--out", str(shipped), "--revolutions", "1"]) == 0
     assert shipped.is_file()
@@ -69,7 +72,8 @@ def test_video_cli_shows_a_trained_agent(zoo_model, tmp_path):
     from PIL import Image
 
     with Image.open(out) as im:
-        assert im.format == "GIF" and im.n_frames > 1
+        assert im.format == "GIF"
+        assert im.n_frames > 1
 
 
 @pytest.mark.parametrize("command", ["plot", "video"])
@@ -77,13 +81,16 @@ def test_missing_or_bad_model_exits_2_with_one_line(command, tmp_path, capsys):
     out = str(tmp_path / ("x.png" if command == "plot" else "x.gif"))
     assert main([command, "--policy", str(tmp_path / "nope.zip"), "--out", out]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "not found" in err[0]
+    assert len(err) == 1
+    assert "not found" in err[0]
     bad = tmp_path / "bad.zip"
     bad.write_bytes(b"PK\x03\x04 truncated")
     assert main([command, "--policy", str(bad), "--out", out]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "not a zip file" in err[0]
+    assert len(err) == 1
+    assert "not a zip file" in err[0]
     assert main([command, "--policy", "no_such_agent", "--out", out]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "ppo_residual_sosmc" in err[0]
+    assert len(err) == 1
+    assert "ppo_residual_sosmc" in err[0]
     assert not os.path.exists(out)

@@ -259,7 +259,7 @@ def test_direct_training_envs_reproduce_the_recorded_training_reward():
     env.reset(seed=0)
     a = np.array([[1.0, 1.0], [0.0, 0.0]], dtype=np.float32)  # row 0 diverges
     for _ in range(60):
-        _, r, te, _, info = venv.step(a)
+        _, r, _te, _, _info = venv.step(a)
         _, rr, tte, _, ii = env.step(a[0])
         assert r[0] == rr
         assert rr == _old_direct_training_reward(ii, 400, tte)

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import gymnasium as gym
 import pytest
+from sosmc_gym.baselines.hyperparams import MODEL_PARAMETERS, get_hyperparams
 
 import sosmc_gym  # noqa: F401  (registers the ids)
-from sosmc_gym.baselines.hyperparams import MODEL_PARAMETERS, get_hyperparams
 from sosmc_gym.errors import SosmcError
 from sosmc_gym.zoo import ALGOS, ENV_IDS, hyperparams_path
 

@@ -230,7 +230,8 @@ def rich_table(report: dict[str, Any], compact: bool = False) -> Any:
     title = (f"sosmc-gym leaderboard (suite {prov['suite_version']}): RMS hypot(rms_r, rms_phi) in um, "
              f"score relative to {report['scoring']['reference']} (lower is better)")  # fmt: skip
     broken = unbuildable_policies(report)
-    lines = [f"{label}: could not be built or loaded, every run counted as diverged: {error}" for label, error in broken]
+    lines = [f"{label}: could not be built or loaded, every run counted as diverged: {error}"
+             for label, error in broken]  # fmt: skip
     names = {label for label, _ in broken}
     lines += [f"{label}: error in {len(where)} run(s) ({', '.join(where[:3])}{' ...' if len(where) > 3 else ''}), "
               f"counted as diverged: {error}" for label, error, where in policy_errors(report) if label not in names]

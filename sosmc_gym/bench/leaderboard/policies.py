@@ -641,6 +641,6 @@ __all__ = [
     "shipped_agent_specs",
     "shipped_ilc_specs",
     "single_thread_torch",
-    "tuned_specs",
     "spec_agent",
+    "tuned_specs",
 ]

@@ -14,7 +14,8 @@ per-draw metrics with far fewer Python steps:
   (:class:`~sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv` with each row's base controller started from
   its draw's ``theta_hat0``, or :class:`~sosmc_gym.envs.residual_vec.RTRobotScaledVectorEnv` for a direct
   agent; :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv` for a plain SB3 / RL Zoo model of the env's own
-  observations) and one batched ``predict`` per sample (after the agent's VecNormalize statistics, if any); an agent without such an env (a base controller given as an
+  observations) and one batched ``predict`` per sample (after the agent's VecNormalize statistics, if any);
+  an agent without such an env (a base controller given as an
   object) runs one scalar env per draw, stepped in lockstep, still with one ``predict`` per sample;
 - anything else (a user's callable): row by row, :func:`sosmc_gym.evaluate`.
 
@@ -184,7 +185,8 @@ def agent_vector_env(agent: Any, contexts: Sequence[Context]) -> Any:
     """The batched env of ``agent``'s task on ``contexts``, or None if there is none.
 
     A direct agent: :class:`~sosmc_gym.envs.residual_vec.RTRobotScaledVectorEnv` (or, on the env's own
-    observations, ``wrappers.observation == "raw"``: :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv`); a residual agent with a
+    observations, ``wrappers.observation == "raw"``: :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv`);
+    a residual agent with a
     named base whose ``base_kwargs`` set at most ``gamma``, ``alpha`` and ``theta_hat0``:
     :class:`~sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv` with each row's base started from its
     context's ``theta_hat0`` (as the leaderboard starts a residual agent's base on each task).
