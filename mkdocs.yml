@@ -73,6 +73,7 @@ nav:
   - Contexts: contexts.md
   - Atlas and export: atlas.md
   - Reference controllers: controllers.md
+  - Tuned baselines: tuning.md
   - The metric: metric.md
   - The leaderboard: leaderboard.md
   - Reproducing the paper: reproduction.md

@@ -180,7 +180,7 @@ else:  # pragma: no cover
 # the first-run compilation notice
 
 #: Printed on stderr once, before the first kernel compiles, when the kernels are not cached yet.
-COMPILE_NOTICE = "compiling the simulation kernels once, about 20 s (cached in {dir})"
+COMPILE_NOTICE = "compiling the simulation kernels once, about 30 s (cached in {dir})"
 
 #: Set (to "1") once the notice was printed, so that the worker processes started after it stay quiet.
 NOTICE_ENV = "SOSMC_GYM_COMPILE_NOTICE_SHOWN"
