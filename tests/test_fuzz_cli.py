@@ -31,7 +31,7 @@ from sosmc_gym.cli import COMMANDS, build_parsers  # noqa: E402
 PARSER, SUBPARSERS = build_parsers()
 
 #: Options that must be given for a parse to succeed at all.
-BASE_ARGV = {"reproduce": ["--out", "r"]}
+BASE_ARGV = {"reproduce": ["--out", "r"], "tune": ["--out", "t"]}
 
 
 def value_options(sub: argparse.ArgumentParser) -> list[argparse.Action]:
@@ -176,7 +176,7 @@ def test_every_number_option_is_range_checked():
 def test_every_output_path_refuses_the_empty_string():
     paths = [(c, a) for c, actions in OPTIONS.items() for a in actions
              if {"--out", "--save-to", "--resume", "--storage"} & set(a.option_strings)]  # fmt: skip
-    assert {c for c, _ in paths} == {"leaderboard", "reproduce", "plot", "video", "train", "sweep", "atlas"}
+    assert {c for c, _ in paths} == {"leaderboard", "reproduce", "plot", "video", "train", "sweep", "atlas", "tune"}
     for command, a in paths:
         _, code, err = parse([command, *BASE_ARGV.get(command, []), f"{a.option_strings[0]}="])
         assert code == 2, (command, a.option_strings)
