@@ -14,7 +14,9 @@ issue's measurement), one torch thread, CPU, ``--timesteps`` steps after a short
 torch loaded). Throughput is steps per CPU second of this process during ``learn`` (``time.process_time``: on a
 shared machine the wall time measures the other users' load; with one torch thread and no sub-process the two agree
 on an idle one; the wall rate is printed too); each path's best ``n_envs`` among ``--n-envs`` is reported, and the
-last line is ``train throughput: native N steps/s, dummy M steps/s, ratio R``.
+last line is ``train throughput: native N steps/s, dummy M steps/s, ratio R``. Before it, the envs alone are
+timed at those ``n_envs`` (random actions, no policy): what PPO's own work per step (policy and update, the same on
+both paths) costs follows, and with it the bound of the ratio (Amdahl).
 """
 
 from __future__ import annotations
@@ -73,6 +75,20 @@ def measure(path: str, n_envs: int, timesteps: int, seed: int = 0) -> tuple[floa
     return model.num_timesteps / cpu, model.num_timesteps / wall, ret
 
 
+def measure_env(path: str, n_envs: int, timesteps: int, seed: int = 0) -> float:
+    """Steps per CPU second of the envs alone (random actions, no policy, no learning): the bound of ``measure``."""
+    venv = _venv(path, n_envs, seed)
+    venv.reset()
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform(-1.0, 1.0, (max(1, timesteps // n_envs), n_envs, 2)).astype(np.float32)
+    c0 = time.process_time()
+    for a in actions:
+        venv.step(a)
+    cpu = time.process_time() - c0
+    venv.close()
+    return len(actions) * n_envs / cpu
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--timesteps", type=int, default=32_768, help="training steps per measurement")
@@ -100,6 +116,12 @@ def main(argv: list[str] | None = None) -> int:
                 best[path] = (sps, n)
     (nat, n_nat), (dum, n_dum) = best["native"], best["dummy"]
     print(f"best: native at n_envs={n_nat}, dummy at n_envs={n_dum}")
+    env_nat, env_dum = measure_env("native", n_nat, args.timesteps), measure_env("dummy", n_dum, args.timesteps)
+    # per sample: 1/throughput = env + policy + update; the update (and the policy) are the same on both paths
+    rest = 1.0 / nat - 1.0 / env_nat
+    print(f"envs alone (random actions): native {env_nat:.0f} steps/s, dummy {env_dum:.0f} steps/s, "
+          f"ratio {env_nat / env_dum:.2f}; PPO's policy and update take {rest * 1e6:.1f} us per step on both "
+          f"paths, so the training ratio cannot exceed {(1.0 / env_dum + rest) / rest:.2f}")  # fmt: skip
     print(f"train throughput: native {nat:.0f} steps/s, dummy {dum:.0f} steps/s, ratio {nat / dum:.2f}")
     return 0
 
