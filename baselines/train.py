@@ -140,13 +140,15 @@ def make_env_fn(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize:
 
 
 def native_train_env(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize: bool, n_envs: int,
-                     variants: list[dict[str, Any]]) -> Any:
+                     variants: list[dict[str, Any]], suite2: bool = False) -> Any:
     """The training envs of ``--vec native``: one batched residual (or direct) env in SameStep mode.
 
     Row ``i`` has the task of ``make_env_fn``'s env ``i``: the table's reward settings, ``--context`` or
     the variant ``variants[i]``; with ``randomize`` each row draws its plant and the base controller's
     alpha at each of its resets (:func:`sosmc_gym.envs.wrappers.sample_randomization`, the row's generator
-    seeded with ``seed + i`` as DomainRandomization's), its base controller starting from the drawn alpha.
+    seeded with ``seed + i`` as DomainRandomization's), its base controller starting from the drawn alpha;
+    with ``suite2`` each row draws its context from suite 2.0's ``TRAIN_SPACE`` at each of its resets, its
+    base controller starting from that context's ``theta_hat0``.
     """
     from sosmc_gym.envs.residual_vec import RTRobotResidualVectorEnv, RTRobotScaledVectorEnv
     from sosmc_gym.envs.wrappers import sample_randomization
@@ -185,6 +187,10 @@ def native_train_env(wrappers: dict[str, Any], env_kwargs: dict[str, Any], rando
             return draw
 
         space = [sampler_for(v) for v in variants]
+    if suite2:
+        from sosmc_gym.bench.suite2 import TRAIN_SPACE
+
+        space = TRAIN_SPACE
     res = wrappers.get("residual")
     if res is None:
         return RTRobotScaledVectorEnv(n_envs, context=contexts, context_space=space, autoreset_mode="SameStep",
@@ -257,6 +263,81 @@ class _Evaluator:
         out["score"] = float(max(ratios))
         return out
 
+    def record(self, logger: Any, ev: dict[str, Any]) -> None:
+        """Log one evaluation to TensorBoard (``benchmark/<scenario>/...``)."""
+        for label in (sc.name for sc in self.scenarios):
+            r = ev[label]
+            if not r["diverged"]:
+                logger.record(f"benchmark/{label}/rms_r", r["rms_r"])
+                logger.record(f"benchmark/{label}/rms_phi", r["rms_phi"])
+            logger.record(f"benchmark/{label}/diverged", float(r["diverged"]))
+        logger.record("benchmark/score_vs_sosmc", ev["score"] if math.isfinite(ev["score"]) else 1e9)
+
+    def summary(self, ev: dict[str, Any]) -> str:
+        """The ``[eval]`` line's text (the nominal scenario)."""
+        nom = ev["nominal"]
+        return f"nominal rms_r={nom['rms_r']} rms_phi={nom['rms_phi']} diverged={nom['diverged']}"
+
+
+#: In ``--suite2``'s selection score, one failed validation draw outweighs any IQM.
+SUITE2_FAIL_WEIGHT = 1000.0
+
+
+def _suite2_record() -> dict[str, Any]:
+    """What ``--suite2`` trained and selected on, for the metadata (suite version and set names)."""
+    from sosmc_gym.bench.suite2 import SUITE2_VERSION
+
+    return {"version": SUITE2_VERSION, "train": "TRAIN_SPACE (a new context per row at each reset)",
+            "selection": "validation", "score": f"{SUITE2_FAIL_WEIGHT:g} x failed draws + IQM of rho"}  # fmt: skip
+
+
+class _Suite2Evaluator:
+    """The policy on suite 2.0's ``validation`` set, batched, scored as the leaderboard scores a set.
+
+    Per draw ``rho = RMS / RMS(SOSMC gamma=100 on that draw)`` (:func:`~sosmc_gym.bench.suite2.scoring.draw_ratios`;
+    a failed draw, :func:`~sosmc_gym.bench.suite2.scoring.is_failure`, at the cap). The score orders as the
+    leaderboard ranks: fewest failures first, then the IQM of rho: ``SUITE2_FAIL_WEIGHT * n_failed + IQM``.
+    No test set is ever run.
+    """
+
+    scenarios: tuple = ()
+
+    def __init__(self) -> None:
+        from sosmc_gym.bench.suite2 import get_set
+        from sosmc_gym.bench.suite2.batch import run_controller_batch
+
+        draws = get_set("validation").draws
+        self.contexts = [d.context for d in draws]
+        self.seeds = [d.seed for d in draws]
+        self.reference = run_controller_batch("sosmc", {"gamma": 100.0}, self.contexts, self.seeds)
+
+    def __call__(self, agent: Any) -> dict[str, Any]:
+        from sosmc_gym.bench import stats
+        from sosmc_gym.bench.suite2.batch import run_agent_batch
+        from sosmc_gym.bench.suite2.scoring import draw_ratios, is_failure
+
+        results = run_agent_batch(agent, self.contexts, self.seeds)
+        rho = draw_ratios(results, self.reference)
+        failed = [is_failure(r) for r in results]
+        ok = [float(r["rms"]) for r, f in zip(results, failed, strict=True) if not f]
+        v = {"n_draws": len(results), "n_failed": int(sum(failed)), "iqm_ratio": float(stats.iqm(rho)),
+             "rms_median": float(np.median(ok)) if ok else None}  # fmt: skip
+        return {"validation": v, "score": SUITE2_FAIL_WEIGHT * v["n_failed"] + v["iqm_ratio"]}
+
+    def record(self, logger: Any, ev: dict[str, Any]) -> None:
+        """Log one evaluation to TensorBoard (``benchmark/validation/...``)."""
+        v = ev["validation"]
+        logger.record("benchmark/validation/n_failed", v["n_failed"])
+        logger.record("benchmark/validation/iqm_ratio", v["iqm_ratio"])
+        if v["rms_median"] is not None:
+            logger.record("benchmark/validation/rms_median", v["rms_median"])
+
+    def summary(self, ev: dict[str, Any]) -> str:
+        """The ``[eval]`` line's text (the validation set)."""
+        v = ev["validation"]
+        return (f"validation failed={v['n_failed']}/{v['n_draws']} iqm_rho={v['iqm_ratio']:.4g} "
+                f"rms_median={v['rms_median']}")
+
 
 def progress_callback(total: int) -> Any:
     """An SB3 callback drawing a rich progress bar (stderr) over ``total`` training steps.
@@ -299,7 +380,8 @@ def build_callbacks(args: argparse.Namespace, out: Path, metadata: dict[str, Any
 
     from sosmc_gym.policies.agents import LoadedAgent
 
-    evaluator = _Evaluator(eval_scenarios(args.randomize, getattr(args, "context", None)))
+    evaluator: Any = (_Suite2Evaluator() if getattr(args, "suite2", False)
+                      else _Evaluator(eval_scenarios(args.randomize, getattr(args, "context", None))))  # fmt: skip
 
     class BenchmarkEval(BaseCallback):
         """Evaluate rms_r, rms_phi every ``eval_freq`` steps; keep the best model."""
@@ -313,14 +395,7 @@ def build_callbacks(args: argparse.Namespace, out: Path, metadata: dict[str, Any
         def _evaluate(self) -> None:
             agent = LoadedAgent(self.model, metadata, name="eval")
             ev = evaluator(agent)
-            nom = ev["nominal"]
-            for label in (sc.name for sc in evaluator.scenarios):
-                r = ev[label]
-                if not r["diverged"]:
-                    self.logger.record(f"benchmark/{label}/rms_r", r["rms_r"])
-                    self.logger.record(f"benchmark/{label}/rms_phi", r["rms_phi"])
-                self.logger.record(f"benchmark/{label}/diverged", float(r["diverged"]))
-            self.logger.record("benchmark/score_vs_sosmc", ev["score"] if math.isfinite(ev["score"]) else 1e9)
+            evaluator.record(self.logger, ev)
             self.history.append({"timesteps": int(self.num_timesteps), **ev})
             if ev["score"] < self.best or not (out / "best.zip").exists():
                 self.best = ev["score"]
@@ -328,8 +403,8 @@ def build_callbacks(args: argparse.Namespace, out: Path, metadata: dict[str, Any
                 meta = {**metadata, "timesteps": int(self.num_timesteps), "evaluation": ev,
                         "wall_time_s": time.time() - metadata["_t0"]}
                 (out / "best.json").write_text(json.dumps(_clean(meta), indent=2))
-            print(f"[eval] t={self.num_timesteps}: nominal rms_r={nom['rms_r']} rms_phi={nom['rms_phi']} "
-                  f"diverged={nom['diverged']} score={ev['score']:.4g} (best {self.best:.4g})", flush=True)
+            print(f"[eval] t={self.num_timesteps}: {evaluator.summary(ev)} score={ev['score']:.4g} "
+                  f"(best {self.best:.4g})", flush=True)  # fmt: skip
 
         def _on_step(self) -> bool:
             if self.num_timesteps - self.last >= args.eval_freq:
@@ -389,6 +464,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="how the training envs are stepped: native (one batched env through the SB3 adapter, "
                         "the fastest), dummy (SB3's DummyVecEnv over scalar envs, as before) or subproc")  # fmt: skip
     p.add_argument("--randomize", action="store_true", help="domain randomization (theta, tau_e, tau_m, alpha)")
+    p.add_argument("--suite2", action="store_true",
+                   help="train on suite 2.0's train distribution (each row draws a new context at each reset) and "
+                        "keep the best checkpoint on its validation set (the exposure the agent declares); "
+                        "--vec native only, not with --randomize or --context")  # fmt: skip
     p.add_argument("--context", type=checked(_context_file, "context file"), default=None, metavar="FILE.json",
                    help="train on this context (a Context.to_json file) instead of the default task; it is also "
                         "evaluated (scenario 'context'); not with --randomize")  # fmt: skip
@@ -480,7 +559,8 @@ def default_out(args: argparse.Namespace) -> Path:
 def run_name(args: argparse.Namespace) -> str:
     """``<algo>_<task>[_<residual>][_dr]``, e.g. ``ppo_residual_sosmc``."""
     task = "direct" if args.residual == "none" else "residual"
-    return f"{args.algo}_{task}{'' if task == 'direct' else '_' + args.residual}{'_dr' if args.randomize else ''}"
+    suffix = "_dr" if args.randomize else "_suite2" if getattr(args, "suite2", False) else ""
+    return f"{args.algo}_{task}{'' if task == 'direct' else '_' + args.residual}{suffix}"
 
 
 def _command(prog: str, argv: list[str] | None) -> str:
@@ -564,6 +644,13 @@ def run(
     if args.resume is not None and not Path(args.resume).is_file():
         raise SosmcError(f"--resume checkpoint not found: {str(args.resume)!r}")
     context = getattr(args, "context", None)
+    if getattr(args, "suite2", False):
+        vec = getattr(args, "vec", "native")
+        given = [o for o, on in (("--randomize", args.randomize), ("--context", context is not None),
+                                 (f"--vec {vec}", vec != "native")) if on]  # fmt: skip
+        if given:
+            raise SosmcError(f"--suite2 draws every training task from suite 2.0's train distribution in the batched "
+                             f"env: not with {', '.join(given)}")  # fmt: skip
     if context is not None and args.randomize:
         raise SosmcError("--context and --randomize cannot be combined (domain randomization draws its plants "
                          "around the default task)")  # fmt: skip
@@ -633,7 +720,8 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
         from sosmc_gym.envs.sb3_vec import sb3_vec_env
 
         # the adapter reports the episodes (of the training reward) itself, as VecMonitor does
-        venv = sb3_vec_env(native_train_env(wrappers, env_kwargs, args.randomize, n_envs, variants), seed=args.seed)
+        venv = sb3_vec_env(native_train_env(wrappers, env_kwargs, args.randomize, n_envs, variants,
+                                            suite2=getattr(args, "suite2", False)), seed=args.seed)  # fmt: skip
     else:
         fns = [make_env_fn(wrappers, {**env_kwargs, **variants[i]}, args.randomize, args.seed * 1000 + i)
                for i in range(n_envs)]
@@ -668,12 +756,13 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
         # what this agent trained and was selected on, in the leaderboard's terms (suite 2.0 names or free text):
         # the best checkpoint is chosen on eval_scenarios (the nominal task, or suite 1.0 with --randomize, and
         # the context file), never on a suite-2.0 test set
-        "exposure": {
+        "exposure": {"trained_on": ["train"], "selected_on": ["validation"]} if getattr(args, "suite2", False) else {
             "trained_on": ["context file"] if context is not None else (
                 ["suite 1.0 randomization"] if args.randomize else ["nominal"]),
             "selected_on": (["suite 1.0"] if args.randomize else ["nominal"])
             + (["context file"] if context is not None else []),
         },
+        "suite2": _suite2_record() if getattr(args, "suite2", False) else None,
         "eval_env": {"id": "RTRobot-v0", "kwargs": {}},
         "versions": versions(),
         "git_commit": git_commit(),
