@@ -297,7 +297,8 @@ class _Suite2Evaluator:
     Per draw ``rho = RMS / RMS(SOSMC gamma=100 on that draw)`` (:func:`~sosmc_gym.bench.suite2.scoring.draw_ratios`;
     a failed draw, :func:`~sosmc_gym.bench.suite2.scoring.is_failure`, at the cap). The score orders as the
     leaderboard ranks: fewest failures first, then the IQM of rho: ``SUITE2_FAIL_WEIGHT * n_failed + IQM``.
-    No test set is ever run.
+    The nominal task is evaluated too and recorded (as :class:`_Evaluator` records it), not scored. No test
+    set is ever run.
     """
 
     scenarios: tuple = ()
@@ -310,6 +311,7 @@ class _Suite2Evaluator:
         self.contexts = [d.context for d in draws]
         self.seeds = [d.seed for d in draws]
         self.reference = run_controller_batch("sosmc", {"gamma": 100.0}, self.contexts, self.seeds)
+        self.nominal = _Evaluator(eval_scenarios(False))
 
     def __call__(self, agent: Any) -> dict[str, Any]:
         from sosmc_gym.bench import stats
@@ -322,7 +324,8 @@ class _Suite2Evaluator:
         ok = [float(r["rms"]) for r, f in zip(results, failed, strict=True) if not f]
         v = {"n_draws": len(results), "n_failed": int(sum(failed)), "iqm_ratio": float(stats.iqm(rho)),
              "rms_median": float(np.median(ok)) if ok else None}  # fmt: skip
-        return {"validation": v, "score": SUITE2_FAIL_WEIGHT * v["n_failed"] + v["iqm_ratio"]}
+        nominal = self.nominal(agent)["nominal"]
+        return {"validation": v, "nominal": nominal, "score": SUITE2_FAIL_WEIGHT * v["n_failed"] + v["iqm_ratio"]}
 
     def record(self, logger: Any, ev: dict[str, Any]) -> None:
         """Log one evaluation to TensorBoard (``benchmark/validation/...``)."""
@@ -336,7 +339,7 @@ class _Suite2Evaluator:
         """The ``[eval]`` line's text (the validation set)."""
         v = ev["validation"]
         return (f"validation failed={v['n_failed']}/{v['n_draws']} iqm_rho={v['iqm_ratio']:.4g} "
-                f"rms_median={v['rms_median']}")
+                f"rms_median={v['rms_median']}; {_Evaluator.summary(self.nominal, ev)}")
 
 
 def progress_callback(total: int) -> Any:

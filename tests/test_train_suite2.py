@@ -48,6 +48,7 @@ def test_a_tiny_suite2_run_declares_its_exposure_and_selects_on_validation(tmp_p
     best = json.loads((tmp_path / "run" / "best.json").read_text())
     assert best["exposure"] == {"trained_on": ["train"], "selected_on": ["validation"]}
     assert best["suite2"]["selection"] == "validation"
+    assert set(best["evaluation"]["nominal"]) >= {"rms_r", "rms_phi", "diverged"}  # recorded, not scored
     ev = best["evaluation"]["validation"]
     assert ev["n_draws"] == len(get_set("validation").draws)
     # the recorded score is the validation set's, as the leaderboard computes it, for the saved model
