@@ -4,9 +4,10 @@
 (:class:`~sosmc_gym.envs.wrappers.ResidualAction` around :class:`~sosmc_gym.RTRobotEnv`, the id
 ``RTRobotResidual-v0``) in one :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv`: the base controllers of
 all rows run in one call of their batched control-law kernel (:mod:`sosmc_gym.controllers.laws`), the
-residual is scaled and added as the scalar wrapper does it, and the 26 observation features are built in
-array form. :class:`RTRobotScaledVectorEnv` is the direct task (:class:`~sosmc_gym.envs.wrappers.ScaledObservation`
-batched). It is the ``vector_entry_point`` of ``RTRobotResidual-v0``:
+residual is scaled and added as the scalar wrapper does it, and the observation features (the 26 of
+``observation="full"`` or the 21 of ``"invariant"``) are built in array form. :class:`RTRobotScaledVectorEnv`
+is the direct task (:class:`~sosmc_gym.envs.wrappers.ScaledObservation` batched). It is the
+``vector_entry_point`` of ``RTRobotResidual-v0``:
 
 >>> import gymnasium as gym, sosmc_gym
 >>> envs = gym.make_vec("RTRobotResidual-v0", num_envs=64, vectorization_mode="vector_entry_point")
@@ -46,7 +47,7 @@ from ..controllers.laws import (
 )
 from ..errors import SosmcError, check_positive
 from ..sim.context import Context, ContextSpace
-from ..sim.kernel import N_OBS
+from ..sim.kernel import N_OBS, O_Q_DOT_D
 from ..sim.params import G_THETA_HAT0, THETA_HAT_NOMINAL
 from .checks import check_actions, check_options, check_seed, is_fast_action, short_repr
 from .vector_env import (
@@ -60,6 +61,7 @@ from .vector_env import (
 )
 from .wrappers import (
     DEFAULT_RESIDUAL_SCALE,
+    INVARIANT_OBS_NAMES,
     N_RESIDUAL_OBS,
     OBS_CLIP,
     OBS_SCALE,
@@ -69,7 +71,10 @@ from .wrappers import (
     SCALED_OBS_NAMES,
     THETA_SCALE,
     U_SCALE,
+    check_residual_observation,
+    invariant_features,
     make_base_controller,
+    path_sense,
 )
 
 #: A context sampler, ``sampler(rng, row) -> Context`` (``rng``: the row's generator).
@@ -343,8 +348,10 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
     with the base controller started from ``theta_hat0`` (see below): at sample ``k`` the row's base
     controller computes ``u_base`` from the row's observation, the command is
     ``u = u_base + scale * clip(a, -1, 1)`` and the batched env receives ``clip(u / u_max, -1, 1)`` (float32,
-    the row's ``u_max``). Observation (26 features, :data:`~sosmc_gym.envs.wrappers.RESIDUAL_OBS_NAMES`),
-    reward, flags and info per row are the scalar residual env's bit for bit.
+    the row's ``u_max``). Observation (26 features, :data:`~sosmc_gym.envs.wrappers.RESIDUAL_OBS_NAMES`; with
+    ``observation="invariant"`` the 21 of :data:`~sosmc_gym.envs.wrappers.INVARIANT_OBS_NAMES` and the angular
+    residual signed by the row's ``sigma``, as the scalar wrapper does it), reward, flags and info per row are
+    the scalar residual env's bit for bit.
 
     ## Arguments
 
@@ -355,6 +362,7 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
     | scale | tuple of float | (10.0, 20.0) | N, N m | residual bound per joint |
     | gamma | float or None | None | SI | adaptation gain of a named adaptive base (default 100) |
     | alpha | float or None | None | 1 | initial-estimate scale of every row; None: each row's ``context.theta_hat0`` |
+    | observation | str | "full" | - | ``"full"`` (26 features) or ``"invariant"`` (21, no clock, sigma-signed action) |
     | context | Context or list | Context() | - | one task for every row, or one per row |
     | context_space | ContextSpace, sampler or list | None | - | draw each row's context at each of its resets |
     | autoreset_mode | str | "NextStep" | - | ``"NextStep"`` or ``"SameStep"`` (needed with ``context_space``) |
@@ -376,7 +384,7 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
 
     The batched env's info (:class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv`) plus ``u_base`` (every row:
     the base command applied at this step; on reset rows the next one) and ``u_residual`` (rows that stepped)
-    [N, N m]. SameStep: ``final_obs`` holds the 26 features of the last observation, ``final_info`` the step's
+    [N, N m]. SameStep: ``final_obs`` holds the features of the last observation, ``final_info`` the step's
     info of the ended rows.
     """
 
@@ -387,11 +395,14 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
         scale: Sequence[float] = DEFAULT_RESIDUAL_SCALE,
         gamma: float | None = None,
         alpha: float | None = None,
+        observation: str = "full",
         context: Context | Sequence[Context] | None = None,
         context_space: Any = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         **env_kwargs: Any,
     ) -> None:
+        self.observation_kind = check_residual_observation(observation)
+        self._invariant = observation == "invariant"
         sc = np.broadcast_to(np.asarray(scale, dtype=np.float64), (2,))
         for j, v in enumerate(sc):
             check_positive(f"scale[{j}]", float(v), "N" if j == 0 else "N m")
@@ -411,10 +422,12 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
         self._is_sosmc = isinstance(ctrl, AdaptiveSOSMC)
         self._has_e = isinstance(ctrl, (AdaptiveSOSMC, Kelly))
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, shape=(N_RESIDUAL_OBS,), dtype=np.float32)
-        self.obs_names = RESIDUAL_OBS_NAMES
+        self.obs_names = INVARIANT_OBS_NAMES if self._invariant else RESIDUAL_OBS_NAMES
+        n_feat = len(self.obs_names)
+        self.single_observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, shape=(n_feat,), dtype=np.float32)
         super().__init__(num_envs, context, context_space, autoreset_mode, env_kwargs)
         n = self.num_envs
+        self._sigma = np.ones(n)  # each row's path_sense of its current observation (1 for "full")
         self._state = np.zeros((n, N_CTRL_STATE))
         self._gains = np.repeat(ctrl.gains.as_array(ctrl.gamma, ctrl.alpha, self._modified, ctrl.theta_hat0)[None],
                                 n, axis=0)  # fmt: skip
@@ -436,6 +449,12 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
     def u_base(self) -> np.ndarray:
         """Each row's base command for its current observation [N, N m], shape (num_envs, 2) (a copy)."""
         return self._u_base.copy()
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """Each row's ``sigma`` of its current observation (:func:`~sosmc_gym.envs.wrappers.path_sense`; 1 for
+        ``"full"``) [1], shape (num_envs,) (a copy)."""
+        return self._sigma.copy()
 
     def _context_changed(self, i: int, ctx: Context) -> None:
         if self._follow_context:
@@ -472,7 +491,12 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
         feat[:, N_OBS + 4 : N_OBS + 6] = dg[:, D_E : D_E + 2] / S_DOT_SCALE if self._has_e else 0.0
         feat[:, N_OBS + 6 : N_OBS + 9] = (st[:, S_THETA_HAT : S_THETA_HAT + N_THETA] / _THETA_NOM - 1.0) / THETA_SCALE
         _phase_into(feat[:, N_OBS + 9 :], self.venv.t[sl], self._omega[sl], self._n_steps[sl], self._Ts[sl])
-        return np.clip(feat, -OBS_CLIP, OBS_CLIP).astype(np.float32)
+        full = np.clip(feat, -OBS_CLIP, OBS_CLIP).astype(np.float32)
+        if not self._invariant:
+            return full
+        sigma = path_sense(o[:, O_Q_DOT_D + 1])
+        self._sigma[sl] = sigma
+        return invariant_features(full, sigma)
 
     def _inner_actions(self, actions: Any) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         shape = (self.num_envs, 2)
@@ -481,6 +505,8 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
         else:
             a = check_actions(actions, shape, "actions")
         u_res = self._scale * np.clip(a, -1.0, 1.0)
+        if self._invariant:
+            u_res[:, 1] *= self._sigma  # exact: each row acts in its path's turning sense
         u_base = self._u_base.copy()
         return command_to_action(u_base + u_res, self._u_max), {"u_base": u_base, "u_residual": u_res}
 

@@ -23,8 +23,10 @@ from gymnasium import spaces
 from ..controllers import AdaptiveSOSMC, ComputedTorquePD, Kelly, ReferenceController, make_controller
 from ..controllers.base import command_to_action
 from ..errors import SosmcError, check_positive
-from ..sim.kernel import N_OBS
+from ..sim.kernel import N_OBS, O_Q_DOT_D
 from ..sim.params import THETA_HAT_NOMINAL, PlantParams
+
+_O_PHI_DOT_D = O_Q_DOT_D + 1  # phi_dot_d in the RTRobot observation
 
 #: Base controllers selectable by name in :class:`ResidualAction` (name -> default keyword arguments).
 BASE_CONTROLLERS: dict[str, dict[str, float]] = {
@@ -65,6 +67,72 @@ RESIDUAL_OBS_NAMES = (
     "sin_phase", "cos_phase", "progress",
 )  # fmt: skip
 N_RESIDUAL_OBS = len(RESIDUAL_OBS_NAMES)
+
+#: Residual observations selectable by name (``observation=``): ``"full"`` (the default: the 26 features of
+#: :data:`RESIDUAL_OBS_NAMES`) or ``"invariant"`` (the 21 of :data:`INVARIANT_OBS_NAMES`: no episode clock, no
+#: absolute angle, the phi-channels signed by the path's turning sense).
+RESIDUAL_OBSERVATIONS = ("full", "invariant")
+
+# The full observation's features the invariant one keeps (in the same order), and which of them are
+# phi-channels (odd under the mirror phi -> -phi, multiplied by sigma).
+_DROPPED = ("phi/scaled", "phi_d/scaled", "sin_phase", "cos_phase", "progress")
+_PHI_CHANNELS = ("phi_dot/scaled", "phi_dot_d/scaled", "phi_ddot_d/scaled", "phibar/scaled", "phibar_dot/scaled",
+                 "u_base_T/100Nm", "s_phi/5e-4", "s_dot_phi/7e-3")  # fmt: skip
+#: Indices into the full residual observation (:data:`RESIDUAL_OBS_NAMES`) of the invariant one's features.
+INVARIANT_OBS_INDEX = tuple(i for i, n in enumerate(RESIDUAL_OBS_NAMES) if n not in _DROPPED)
+#: Names of the invariant residual observation's features, in order (21 entries); ``sigma_`` marks the
+#: phi-channels multiplied by ``sigma`` (:func:`path_sense`).
+INVARIANT_OBS_NAMES = tuple(
+    ("sigma_" + RESIDUAL_OBS_NAMES[i]) if RESIDUAL_OBS_NAMES[i] in _PHI_CHANNELS else RESIDUAL_OBS_NAMES[i]
+    for i in INVARIANT_OBS_INDEX
+)
+N_INVARIANT_OBS = len(INVARIANT_OBS_NAMES)
+_INV_INDEX = np.array(INVARIANT_OBS_INDEX)
+_INV_PHI = np.array([n.startswith("sigma_") for n in INVARIANT_OBS_NAMES])
+
+
+def check_residual_observation(observation: str) -> str:
+    """``observation`` if it is one of :data:`RESIDUAL_OBSERVATIONS`, else :class:`SosmcError` naming them."""
+    if not isinstance(observation, str) or observation not in RESIDUAL_OBSERVATIONS:
+        raise SosmcError(f"Unknown residual observation {observation!r}. Available: {list(RESIDUAL_OBSERVATIONS)}")
+    return observation
+
+
+def path_sense(phi_dot_d: np.ndarray | float) -> np.ndarray:
+    """``sigma``: the sign of the reference's angular rate, ``+1`` where ``phi_dot_d >= 0`` (0 included), else ``-1``.
+
+    Parameters
+    ----------
+    phi_dot_d : float or ndarray
+        ``phi_dot_d`` at the sample [rad/s] (feature 7 of the RTRobot observation); NaN counts as 0.
+
+    Returns
+    -------
+    ndarray of float64, the shape of ``phi_dot_d``
+        ``sigma`` [1]; under the mirror ``phi -> -phi`` it changes sign (except where ``phi_dot_d == 0``).
+    """
+    return np.where(np.asarray(phi_dot_d, dtype=np.float64) < 0.0, -1.0, 1.0)
+
+
+def invariant_features(full: np.ndarray, sigma: np.ndarray | float) -> np.ndarray:
+    """The invariant residual observation from the full one: its 21 features, the phi-channels times ``sigma``.
+
+    Parameters
+    ----------
+    full : ndarray of float32, shape (..., 26)
+        Full residual observations (:data:`RESIDUAL_OBS_NAMES`, scaled and clipped).
+    sigma : float or ndarray, shape (...)
+        :func:`path_sense` of each row [1] (+1 or -1).
+
+    Returns
+    -------
+    ndarray of float32, shape (..., 21)
+        :data:`INVARIANT_OBS_NAMES`; a sign change is exact, so each entry is a full feature or its negative.
+    """
+    out = np.asarray(full, dtype=np.float32)[..., _INV_INDEX]
+    sg = np.asarray(sigma, dtype=np.float32)[..., None]
+    out[..., _INV_PHI] = out[..., _INV_PHI] * sg
+    return out
 
 
 def _rtrobot(env: gym.Env) -> Any:
@@ -121,13 +189,14 @@ class ResidualAction(gym.Wrapper):
     passed to the wrapped env as the action ``clip(u_k / u_max, -1, 1)`` (float32), exactly as
     the controller alone would act, so a zero action reproduces the base controller's episode
     bit for bit. The reward, termination and ``info`` are the wrapped env's; ``info`` also holds
-    ``u_base`` and ``u_residual`` [N, N m].
+    ``u_base`` and ``u_residual`` [N, N m]. With ``observation="invariant"`` the angular residual
+    is signed by the path's turning sense: ``u_k = u_base,k + scale * [a_r, sigma_k a_phi]`` (below).
 
     ## Observation Space
 
-    ``Box(-10, 10, (26,), float32)``, names in :data:`RESIDUAL_OBS_NAMES`; each feature is
-    divided by a fixed scale that makes it of order one on the nominal benchmark, then clipped
-    to ``[-OBS_CLIP, OBS_CLIP]``:
+    ``observation="full"`` (the default): ``Box(-10, 10, (26,), float32)``, names in
+    :data:`RESIDUAL_OBS_NAMES`; each feature is divided by a fixed scale that makes it of order
+    one on the nominal benchmark, then clipped to ``[-OBS_CLIP, OBS_CLIP]``:
 
     | Num   | Feature | Scale | Unit |
     |-------|---------|-------|------|
@@ -139,6 +208,37 @@ class ResidualAction(gym.Wrapper):
     | 23-24 | ``sin``, ``cos`` of the path phase ``2 pi t / period`` | 1 | 1 |
     | 25    | episode progress ``k / n_steps`` | 1 | 1 |
 
+    ``observation="invariant"``: ``Box(-10, 10, (21,), float32)``, names in :data:`INVARIANT_OBS_NAMES`:
+    the full features without the absolute angles ``phi``, ``phi_d`` and the episode clock (23-25),
+    every phi-channel multiplied by ``sigma_k = sign(phi_dot_d,k)`` (+1 where ``phi_dot_d,k = 0``;
+    :func:`path_sense`), each entry exactly a full feature or its negative:
+
+    | Num   | Feature | Full Num | Unit |
+    |-------|---------|----------|------|
+    | 0-1   | ``r``, ``r_dot`` | 0, 2 | m, m/s |
+    | 2     | ``sigma phi_dot`` | 3 | rad/s |
+    | 3-4   | ``r_d``, ``r_dot_d`` | 4, 6 | m, m/s |
+    | 5     | ``sigma phi_dot_d`` (= ``abs(phi_dot_d)``) | 7 | rad/s |
+    | 6     | ``r_ddot_d`` | 8 | m/s^2 |
+    | 7     | ``sigma phi_ddot_d`` | 9 | rad/s^2 |
+    | 8-11  | ``rbar``, ``sigma phibar``, ``rbar_dot``, ``sigma phibar_dot`` | 10-13 | m, rad, m/s, rad/s |
+    | 12-13 | ``u_base``: ``F``, ``sigma T`` | 14-15 | N, N m |
+    | 14-15 | ``s``: ``s_r``, ``sigma s_phi`` | 16-17 | m, rad |
+    | 16-17 | ``s_dot`` (or ``v``): radial, ``sigma`` angular | 18-19 | m/s, rad/s |
+    | 18-20 | ``theta_hat / theta_nominal - 1`` | 20-22 | 1 |
+
+    Why: the robot (``H(r)``, ``C(r, r_dot, phi_dot)``, odd friction), the reference laws and their
+    adaptation are invariant to a rotation ``phi -> phi + c`` and equivariant under the mirror
+    ``phi -> -phi`` (``T``, ``s_phi``, ``s_dot_phi``, every phi-channel change sign, ``theta_hat`` does
+    not). These features are invariant under both (``sigma`` flips with the mirror), and so is the
+    agent's action once ``a_phi`` is signed by ``sigma``: a path rotated about the robot's axis is the
+    same episode for the policy (up to rounding), its mirror image (the clockwise circle of the
+    counter-clockwise one) the mirrored episode. The circle's start ``phase`` alone is such a rotation
+    only for a circle centred on the axis; the benchmark circle (centre (0.5, 0) m) started later is a
+    time shift, whose episode differs by its start (rotate the centre with the phase for the rotation).
+    On a path around which ``phi_dot_d`` changes sign (the benchmark circle: twice per revolution, where
+    the path is tangent to a ray), ``sigma`` and the phi-channels flip there.
+
     ## Arguments
 
     | Parameter | Type | Default | Unit | Description |
@@ -146,6 +246,7 @@ class ResidualAction(gym.Wrapper):
     | env | gym.Env | - | - | an RTRobot env (possibly wrapped) |
     | base | str or ReferenceController | "sosmc" | - | base controller: a name in ``BASE_CONTROLLERS`` or an instance |
     | scale | tuple of float | (10.0, 20.0) | N, N m | residual bound per joint |
+    | observation | str | "full" | - | ``"full"`` (26 features) or ``"invariant"`` (21, sigma-signed action) |
     | **base_kwargs | | | | constructor overrides of a named base (``gamma``, ``alpha``) |
 
     The base controller's initial estimate scale ``alpha`` can be changed between episodes with
@@ -157,10 +258,13 @@ class ResidualAction(gym.Wrapper):
         env: gym.Env,
         base: str | ReferenceController = "sosmc",
         scale: Sequence[float] = DEFAULT_RESIDUAL_SCALE,
+        observation: str = "full",
         **base_kwargs: Any,
     ) -> None:
         super().__init__(env)
         self._rt = _rtrobot(env)
+        self.observation_kind = check_residual_observation(observation)
+        self._invariant = observation == "invariant"
         sc = np.broadcast_to(np.asarray(scale, dtype=np.float64), (2,))
         for j, v in enumerate(sc):
             check_positive(f"scale[{j}]", float(v), "N" if j == 0 else "N m")
@@ -170,10 +274,11 @@ class ResidualAction(gym.Wrapper):
         self.base_controller.bind_env(self._rt)
         self._u_max = np.asarray(self._rt.u_max)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, shape=(N_RESIDUAL_OBS,), dtype=np.float32)
-        self.obs_names = RESIDUAL_OBS_NAMES
+        self.obs_names = INVARIANT_OBS_NAMES if self._invariant else RESIDUAL_OBS_NAMES
+        self.observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, shape=(len(self.obs_names),), dtype=np.float32)
         self._theta_nom = np.asarray(THETA_HAT_NOMINAL)
         self._u_base = np.zeros(2)
+        self._sigma = 1.0  # path_sense of the last observation (the invariant observation's action sign)
         self._omega = 2.0 * np.pi / self._rt.trajectory.period
 
     @property
@@ -206,7 +311,16 @@ class ResidualAction(gym.Wrapper):
             (ctrl.theta_hat / self._theta_nom - 1.0) / _THETA_SCALE,
             [np.sin(self._omega * t), np.cos(self._omega * t), t / (rt.n_steps * rt.Ts)],
         ])  # fmt: skip
-        return np.clip(feat, -OBS_CLIP, OBS_CLIP).astype(np.float32)
+        full = np.clip(feat, -OBS_CLIP, OBS_CLIP).astype(np.float32)
+        if not self._invariant:
+            return full
+        self._sigma = float(path_sense(np.asarray(obs, dtype=np.float64)[_O_PHI_DOT_D]))
+        return invariant_features(full, self._sigma)
+
+    @property
+    def sigma(self) -> float:
+        """``sigma`` of the current observation (:func:`path_sense` of its ``phi_dot_d``; 1 for ``"full"``) [1]."""
+        return self._sigma
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         obs, info = self.env.reset(seed=seed, options=options)
@@ -222,6 +336,8 @@ class ResidualAction(gym.Wrapper):
         if a.shape != (2,) or not np.all(np.isfinite(a)):
             raise SosmcError(f"action must be 2 finite numbers, got {np.asarray(action).tolist()}")
         u_res = self._scale * np.clip(a, -1.0, 1.0)
+        if self._invariant:
+            u_res[1] *= self._sigma  # exact: the policy acts in the path's turning sense
         u = self._u_base + u_res
         inner = command_to_action(u, self._u_max)
         obs, reward, terminated, truncated, info = self.env.step(inner)
@@ -238,7 +354,8 @@ class ResidualAction(gym.Wrapper):
         try:
             return self._features(o)
         except SosmcError:
-            return np.zeros(N_RESIDUAL_OBS, dtype=np.float32)
+            self._sigma = 1.0
+            return np.zeros(self.observation_space.shape, dtype=np.float32)
 
 
 class DomainRandomization(gym.Wrapper):
@@ -359,6 +476,7 @@ def make_residual_env(
     scale: Sequence[float] = DEFAULT_RESIDUAL_SCALE,
     gamma: float | None = None,
     alpha: float | None = None,
+    observation: str = "full",
     **env_kwargs: Any,
 ) -> ResidualAction:
     """The entry point of ``"RTRobotResidual-v0"``: an :class:`~sosmc_gym.RTRobotEnv` in a :class:`ResidualAction`.
@@ -373,6 +491,8 @@ def make_residual_env(
         Adaptation gain of a named adaptive base (default 100).
     alpha : float, optional
         Initial-estimate scale of a named base (default 1).
+    observation : str
+        ``"full"`` (26 features) or ``"invariant"`` (21, no clock, sigma-signed; :class:`ResidualAction`).
     **env_kwargs
         Arguments of :class:`~sosmc_gym.RTRobotEnv`.
     """
@@ -383,7 +503,7 @@ def make_residual_env(
         kw["gamma"] = gamma
     if alpha is not None:
         kw["alpha"] = alpha
-    return ResidualAction(RTRobotEnv(**env_kwargs), base=base, scale=scale, **kw)
+    return ResidualAction(RTRobotEnv(**env_kwargs), base=base, scale=scale, observation=observation, **kw)
 
 
 #: Names of the direct agent's observation (:class:`ScaledObservation`), in order (17 entries).
