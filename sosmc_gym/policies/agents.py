@@ -86,6 +86,11 @@ ALGOS = ("ppo", "sac", "td3")
 #: :class:`~sosmc_gym.envs.wrappers.ScaledObservation`) or ``"raw"`` (the env's own, no wrapper).
 OBSERVATION_KINDS = ("scaled", "raw")
 
+#: Observations a residual agent may act on (``wrappers.observation``): ``"full"`` (the default, 26 features)
+#: or ``"invariant"`` (21, no episode clock; :class:`~sosmc_gym.envs.wrappers.ResidualAction`'s ``observation``).
+#: The same names as :data:`sosmc_gym.envs.wrappers.RESIDUAL_OBSERVATIONS` (``tests/test_invariant_obs.py``).
+RESIDUAL_OBSERVATION_KINDS = ("full", "invariant")
+
 #: Keys every agent metadata file must have.
 REQUIRED_METADATA_KEYS = ("algo", "wrappers")
 
@@ -125,7 +130,9 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
         An RTRobot environment (possibly wrapped already).
     wrappers : dict
         ``{"residual": {"base": name, "base_kwargs": {...}, "scale": [N, N m]}}`` for a residual
-        agent, or ``{"residual": None}`` for a direct agent (then :class:`ScaledObservation`);
+        agent (with ``"observation": "invariant"`` beside ``"residual"``: the invariant residual
+        observation, :class:`ResidualAction`'s ``observation``; absent: ``"full"``), or
+        ``{"residual": None}`` for a direct agent (then :class:`ScaledObservation`);
         ``{"residual": None, "observation": "raw"}`` for a direct agent on the env's own
         observations (a plain SB3 or RL Zoo model of ``RTRobot-v0``: no wrapper).
     base_alpha : float, optional
@@ -135,6 +142,7 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
 
     res = wrappers.get("residual")
     raw = res is None and wrappers.get("observation", "scaled") == "raw"
+    observation = residual_observation(wrappers)
     e: Any = env
     while isinstance(e, gym.Wrapper):  # already wrapped: leave it (after checking it matches)
         if isinstance(e, (ResidualAction, ScaledObservation)):
@@ -144,6 +152,9 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
             if isinstance(e, ResidualAction) != (res is not None):
                 want = "a ResidualAction" if res is not None else "a ScaledObservation (direct agent)"
                 raise SosmcError(f"env is already wrapped with a {type(e).__name__}, but the agent needs {want}")
+            if isinstance(e, ResidualAction) and e.observation_kind != observation:
+                raise SosmcError(f"env is already wrapped with a ResidualAction of the {e.observation_kind!r} "
+                                 f"observation, but the agent acts on the {observation!r} one")
             if base_alpha is not None and isinstance(e, ResidualAction) and e.base_alpha != base_alpha:
                 e.set_base_alpha(base_alpha)
             return env
@@ -155,7 +166,15 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
     kw = dict(res.get("base_kwargs", {}))
     if base_alpha is not None:
         kw["alpha"] = float(base_alpha)
-    return ResidualAction(env, base=res["base"], scale=tuple(res["scale"]), **kw)
+    return ResidualAction(env, base=res["base"], scale=tuple(res["scale"]), observation=observation, **kw)
+
+
+def residual_observation(wrappers: dict[str, Any]) -> str | None:
+    """The residual observation of a metadata ``"wrappers"`` entry: ``"full"`` (absent) or ``"invariant"``;
+    None for a direct agent."""
+    if wrappers.get("residual") is None:
+        return None
+    return str(wrappers.get("observation", "full"))
 
 
 class LoadedAgent:
@@ -494,10 +513,12 @@ def parse_metadata(text: str, source: str | Path) -> dict[str, Any]:
     wrappers = meta["wrappers"]
     if not isinstance(wrappers, dict) or "residual" not in wrappers:
         raise SosmcError(f"{source}: 'wrappers' must be an object with a 'residual' entry (null for a direct agent)")
-    if wrappers.get("observation", "scaled") not in OBSERVATION_KINDS:
-        raise SosmcError(f"{source}: 'wrappers.observation' must be one of {list(OBSERVATION_KINDS)}, "
-                         f"got {wrappers.get('observation')!r}")
     res = wrappers["residual"]
+    kinds = OBSERVATION_KINDS if res is None else RESIDUAL_OBSERVATION_KINDS
+    if wrappers.get("observation", kinds[0]) not in kinds:
+        task = "direct" if res is None else "residual"
+        raise SosmcError(f"{source}: 'wrappers.observation' of a {task} agent must be one of {list(kinds)}, "
+                         f"got {wrappers.get('observation')!r}")
     if res is not None:
         scale = res.get("scale") if isinstance(res, dict) else None
         good_scale = isinstance(scale, list) and len(scale) == 2 and all(
@@ -580,12 +601,16 @@ def _one_line(exc: BaseException) -> str:
 
 def _check_spaces(model: Any, metadata: dict[str, Any], source: str | Path) -> None:
     """The model's observation and action shapes must be the ones of its task's wrapped env."""
-    from ..envs.wrappers import N_RESIDUAL_OBS, SCALED_OBS_NAMES
+    from ..envs.wrappers import N_INVARIANT_OBS, N_RESIDUAL_OBS, SCALED_OBS_NAMES
     from ..sim.kernel import N_OBS
 
     residual = metadata["wrappers"]["residual"] is not None
     raw = not residual and metadata["wrappers"].get("observation", "scaled") == "raw"
-    want_obs = (N_RESIDUAL_OBS,) if residual else (N_OBS,) if raw else (len(SCALED_OBS_NAMES),)
+    if residual:
+        invariant = residual_observation(metadata["wrappers"]) == "invariant"
+        want_obs = (N_INVARIANT_OBS,) if invariant else (N_RESIDUAL_OBS,)
+    else:
+        want_obs = (N_OBS,) if raw else (len(SCALED_OBS_NAMES),)
     got_obs = tuple(getattr(getattr(model, "observation_space", None), "shape", None) or ())
     got_act = tuple(getattr(getattr(model, "action_space", None), "shape", None) or ())
     if got_obs != want_obs or got_act != (2,):
@@ -831,6 +856,8 @@ def env_task(env_id: str) -> tuple[dict[str, Any], tuple[int, ...], tuple[int, .
                                      "leaderboard's tasks")
                 kw = {"alpha": float(ctrl.alpha)} | ({"gamma": float(ctrl.gamma)} if name != "pd" else {})
                 wrappers = {"residual": {"base": name, "base_kwargs": kw, "scale": list(e.scale)}}
+                if e.observation_kind != "full":
+                    wrappers["observation"] = e.observation_kind
                 break
             if isinstance(e, ScaledObservation):
                 wrappers = {"residual": None, "observation": "scaled"}
@@ -842,13 +869,16 @@ def env_task(env_id: str) -> tuple[dict[str, Any], tuple[int, ...], tuple[int, .
 
 
 def task_variants(env_id: str) -> list[tuple[dict[str, Any], tuple[int, ...], tuple[int, ...]]]:
-    """The tasks a model of ``env_id`` may act in: :func:`env_task`'s, and for a direct id with its own
+    """The tasks a model of ``env_id`` may act in: :func:`env_task`'s, for a direct id with its own
     observations also the scaled observation (:class:`~sosmc_gym.envs.wrappers.ScaledObservation`, what the
-    package's direct agents and its RL Zoo files, ``env_wrapper``, train on)."""
-    from ..envs.wrappers import ScaledObservation
+    package's direct agents and its RL Zoo files, ``env_wrapper``, train on), and for a residual id on the full
+    observation also the invariant one (``observation="invariant"``, 21 features: no other task has that shape)."""
+    from ..envs.wrappers import N_INVARIANT_OBS, ScaledObservation
 
     wrappers, obs, act = env_task(env_id)
     out = [(wrappers, obs, act)]
+    if wrappers.get("residual") is not None and residual_observation(wrappers) == "full":
+        out.append(({**wrappers, "observation": "invariant"}, (N_INVARIANT_OBS,), act))
     if wrappers == {"residual": None, "observation": "raw"}:
         env = ScaledObservation(gym.make(env_id, disable_env_checker=True))
         try:
@@ -863,7 +893,7 @@ def _task_text(wrappers: dict[str, Any]) -> str:
     res = wrappers.get("residual")
     if res is None:
         return f"direct ({wrappers.get('observation', 'scaled')} observation)"
-    return f"residual on {res['base']} {res.get('base_kwargs', {})}"
+    return f"residual on {res['base']} {res.get('base_kwargs', {})} ({residual_observation(wrappers)} observation)"
 
 
 def infer_task(model: Any, source: str | Path, env_id: str | None = None) -> tuple[str, dict[str, Any]]:

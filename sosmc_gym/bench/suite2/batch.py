@@ -188,7 +188,8 @@ def agent_vector_env(agent: Any, contexts: Sequence[Context]) -> Any:
     observations, ``wrappers.observation == "raw"``: :class:`~sosmc_gym.envs.vector_env.RTRobotVectorEnv`);
     a residual agent with a
     named base whose ``base_kwargs`` set at most ``gamma``, ``alpha`` and ``theta_hat0``:
-    :class:`~sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv` with each row's base started from its
+    :class:`~sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv` on the agent's residual observation
+    (``wrappers.observation``: ``"full"`` or ``"invariant"``) with each row's base started from its
     context's ``theta_hat0`` (as the leaderboard starts a residual agent's base on each task).
     """
     from ...envs.residual_vec import RTRobotResidualVectorEnv, RTRobotScaledVectorEnv
@@ -204,6 +205,7 @@ def agent_vector_env(agent: Any, contexts: Sequence[Context]) -> Any:
     if not isinstance(res.get("base"), str) or set(kw) - {"gamma", "alpha", "theta_hat0"}:
         return None
     return RTRobotResidualVectorEnv(len(contexts), base=res["base"], scale=tuple(res["scale"]), gamma=kw.get("gamma"),
+                                    observation=wrappers.get("observation", "full"),
                                     context=list(contexts))  # fmt: skip
 
 
