@@ -99,9 +99,13 @@ def resolve_trajectory(spec: Any) -> Any:
     return spec
 
 
-def wrappers_spec(residual: str, scale: tuple[float, float], gamma: float) -> dict[str, Any]:
-    """The metadata ``"wrappers"`` entry of a task."""
+def wrappers_spec(residual: str, scale: tuple[float, float], gamma: float,
+                  observation: str = "full") -> dict[str, Any]:
+    """The metadata ``"wrappers"`` entry of a task (``observation``: the residual observation, ``"full"`` or
+    ``"invariant"``, :class:`sosmc_gym.envs.wrappers.ResidualAction`; recorded only when not the full one)."""
     if residual == "none":
+        if observation != "full":
+            raise SosmcError(f"--observation {observation} is a residual observation: not with --residual none")
         return {"residual": None}
     from sosmc_gym.envs.wrappers import BASE_CONTROLLERS
 
@@ -109,7 +113,11 @@ def wrappers_spec(residual: str, scale: tuple[float, float], gamma: float) -> di
     if "gamma" in kw:
         kw["gamma"] = float(gamma)
     kw["alpha"] = 1.0
-    return {"residual": {"base": residual, "base_kwargs": kw, "scale": [float(scale[0]), float(scale[1])]}}
+    out: dict[str, Any] = {"residual": {"base": residual, "base_kwargs": kw,
+                                        "scale": [float(scale[0]), float(scale[1])]}}
+    if observation != "full":
+        out["observation"] = observation
+    return out
 
 
 def make_env_fn(wrappers: dict[str, Any], env_kwargs: dict[str, Any], randomize: bool, seed: int) -> Any:
@@ -197,7 +205,8 @@ def native_train_env(wrappers: dict[str, Any], env_kwargs: dict[str, Any], rando
                                       **shared)  # fmt: skip
     base_kw = {k: v for k, v in res.get("base_kwargs", {}).items() if k != "alpha"}  # alpha: the rows' contexts
     return RTRobotResidualVectorEnv(n_envs, base=res["base"], scale=tuple(res["scale"]), context=contexts,
-                                    context_space=space, autoreset_mode="SameStep", **base_kw, **shared)  # fmt: skip
+                                    context_space=space, autoreset_mode="SameStep",
+                                    observation=wrappers.get("observation", "full"), **base_kw, **shared)  # fmt: skip
 
 
 #: The keys of the metadata's ``"versions"`` entry (a subset of :func:`sosmc_gym.provenance.versions`).
@@ -467,6 +476,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="how the training envs are stepped: native (one batched env through the SB3 adapter, "
                         "the fastest), dummy (SB3's DummyVecEnv over scalar envs, as before) or subproc")  # fmt: skip
     p.add_argument("--randomize", action="store_true", help="domain randomization (theta, tau_e, tau_m, alpha)")
+    p.add_argument("--observation", choices=("full", "invariant"), default="full",
+                   help="the residual agent's observation: full (26 features, with the episode clock) or invariant "
+                        "(21: no clock, no absolute angle, angular channels signed by the path's sense)")
     p.add_argument("--suite2", action="store_true",
                    help="train on suite 2.0's train distribution (each row draws a new context at each reset) and "
                         "keep the best checkpoint on its validation set (the exposure the agent declares); "
@@ -563,6 +575,8 @@ def run_name(args: argparse.Namespace) -> str:
     """``<algo>_<task>[_<residual>][_dr]``, e.g. ``ppo_residual_sosmc``."""
     task = "direct" if args.residual == "none" else "residual"
     suffix = "_dr" if args.randomize else "_suite2" if getattr(args, "suite2", False) else ""
+    if getattr(args, "observation", "full") != "full":
+        suffix += "_inv"
     return f"{args.algo}_{task}{'' if task == 'direct' else '_' + args.residual}{suffix}"
 
 
@@ -647,6 +661,7 @@ def run(
     if args.resume is not None and not Path(args.resume).is_file():
         raise SosmcError(f"--resume checkpoint not found: {str(args.resume)!r}")
     context = getattr(args, "context", None)
+    wrappers_spec(args.residual, tuple(args.scale), args.gamma_base, getattr(args, "observation", "full"))  # checks
     if getattr(args, "suite2", False):
         vec = getattr(args, "vec", "native")
         given = [o for o, on in (("--randomize", args.randomize), ("--context", context is not None),
@@ -711,7 +726,7 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
     torch.set_num_threads(args.threads)
     set_random_seed(args.seed)
 
-    wrappers = wrappers_spec(args.residual, tuple(args.scale), args.gamma_base)
+    wrappers = wrappers_spec(args.residual, tuple(args.scale), args.gamma_base, getattr(args, "observation", "full"))
     context = getattr(args, "context", None)
     if context is not None and wrappers["residual"] is not None:
         wrappers["residual"]["base_kwargs"]["alpha"] = float(context.alpha)  # the context's initial estimate

@@ -13,6 +13,7 @@ pytest.importorskip("stable_baselines3")
 
 from sosmc_gym.baselines import train as bt
 
+from sosmc_gym import RTRobotEnv
 from sosmc_gym.bench.suite2 import TRAIN_SPACE, get_set
 from sosmc_gym.bench.suite2.batch import run_agent_batch, run_controller_batch
 from sosmc_gym.bench.suite2.scoring import draw_ratios
@@ -72,4 +73,23 @@ def test_suite2_refuses_other_task_sources(tmp_path, capsys, extra):
     assert len(err) == 1
     assert "--suite2" in err[0]
     assert extra[0] in err[0]
+    assert not (tmp_path / "r").exists()
+
+
+def test_the_invariant_observation_is_trained_recorded_and_loaded(tmp_path):
+    args = _args(tmp_path, "--suite2", "--observation", "invariant", "--timesteps", "3200", "--eval-freq", "3200",
+                 "--checkpoint-freq", "3200")  # fmt: skip
+    assert bt.run(args, ["--suite2", "--observation", "invariant"]) == 0
+    best = json.loads((tmp_path / "run" / "best.json").read_text())
+    assert best["wrappers"]["observation"] == "invariant"
+    agent = load_agent(tmp_path / "run" / "best.zip")
+    assert agent.model.observation_space.shape == (21,)
+    assert agent.wrap_env(RTRobotEnv()).observation_space.shape == (21,)
+
+
+def test_the_invariant_observation_needs_a_residual_task(tmp_path, capsys):
+    assert main(["train", "--residual", "none", "--observation", "invariant", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "--residual none" in err[0]
     assert not (tmp_path / "r").exists()
