@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from sosmc_gym.bench.suite2 import batch
@@ -40,6 +41,8 @@ def _close(batched: dict, res: object, rtol: float) -> None:
         return
     for key in ("rms_r", "rms_phi", "rms"):
         assert math.isclose(batched[key], getattr(res, key), rel_tol=rtol), (key, batched[key], getattr(res, key))
+    for key in ("rms_u", "chattering"):  # the applied command's effort, as the scalar episode's result has it
+        np.testing.assert_allclose(batched[key], getattr(res, key), rtol=rtol, err_msg=key)
 
 
 @pytest.mark.parametrize(("name", "kwargs"), [("sosmc", {"gamma": 100.0}), ("sosmc", {"gamma": 0.0}),

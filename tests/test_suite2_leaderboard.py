@@ -165,3 +165,19 @@ def test_which_suite_runs() -> None:
     assert suite("--suite", "1.0") == "1.0"
     assert suite("-s", "nominal") == "1.0"
     assert suite("--suite", "1.0", "-s", "nominal") == "1.0"
+
+
+def test_the_report_gives_control_effort_beside_the_rms():
+    """Effort and chattering per policy on the generalization track; the reference's own ratio is 1."""
+    from sosmc_gym.bench.leaderboard.output2 import effort_rows, render_markdown2
+    from sosmc_gym.bench.leaderboard.policies import REFERENCE_LABEL, reference_specs
+    from sosmc_gym.bench.leaderboard.suite2 import run_suite2
+
+    specs = [s for s in reference_specs() if s.label in (REFERENCE_LABEL, "computed-torque PD")]
+    lb = run_suite2(specs, tracks=["generalization"], jobs=1)
+    header, rows = effort_rows(lb.report, "generalization")
+    assert header[-1] == f"chattering / {REFERENCE_LABEL}"
+    by = {r[0]: r for r in rows}
+    assert by[REFERENCE_LABEL][-1] == "1"
+    assert all(float(v) > 0 for v in by[REFERENCE_LABEL][1:5])
+    assert "## Control effort" in render_markdown2(lb.report, [])

@@ -107,6 +107,39 @@ def rich_tables(report: dict[str, Any]) -> list[Any]:
     return out
 
 
+def effort_rows(report: dict[str, Any], track: str = "generalization") -> tuple[list[str], list[list[str]]]:
+    """Control effort and chattering on a track's sets, in the track's ranking order.
+
+    Per policy, over its successful draws: the medians of the applied command's RMS (``rms_u``) and of its
+    total variation per second (``chattering``, :func:`sosmc_gym.sim.metrics.effort_stats`), and the median
+    over the draws both succeeded on of ``chattering / chattering(reference)``, the mean of the two joints'.
+    """
+    t = report["tracks"][track]
+    ref = report["scoring"]["reference"]
+    runs = {p["label"]: [r for name in t["sets"] for r in p["sets"].get(name, {}).get("runs", [])]
+            for p in report["policies"]}  # fmt: skip
+    ref_runs = {(r["index"], r["seed"], r["component"]): r for r in runs.get(ref, [])}
+    header = ["policy", "rms u_F [N]", "rms u_T [N m]", "chattering F [N/s]", "chattering T [N m/s]",
+              f"chattering / {ref}"]  # fmt: skip
+    rows = []
+    for entry in t["ranking"]:
+        mine = [r for r in runs.get(entry["policy"], []) if r.get("chattering") is not None]
+        if not mine:
+            rows.append([entry["policy"], "-", "-", "-", "-", "-"])
+            continue
+        u = np.array([r["rms_u"] for r in mine])
+        c = np.array([r["chattering"] for r in mine])
+        ratios = []
+        for r in mine:
+            other = ref_runs.get((r["index"], r["seed"], r["component"]))
+            if other is not None and other.get("chattering") is not None and min(other["chattering"]) > 0:
+                ratios.append(float(np.mean(np.asarray(r["chattering"]) / np.asarray(other["chattering"]))))
+        med = np.median(u, axis=0), np.median(c, axis=0)
+        rows.append([entry["policy"], f"{med[0][0]:.4g}", f"{med[0][1]:.4g}", f"{med[1][0]:.4g}", f"{med[1][1]:.4g}",
+                     f"{np.median(ratios):.3g}" if ratios else "-"])  # fmt: skip
+    return header, rows
+
+
 def set_rows(report: dict[str, Any], set_name: str) -> tuple[list[str], list[list[str]]]:
     """Per-set ranking rows: rank, policy, failures, IQM with CI, P(better) with CI, median RMS."""
     s = report["sets"][set_name]
@@ -201,6 +234,10 @@ def render_markdown2(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
         e = p["exposure"]
         exp_rows.append([p["label"], e["status"], ", ".join(e["trained_on"]) or "-", ", ".join(e["selected_on"]) or "-",
                          ", ".join(e["touches"]) or "-"])  # fmt: skip
+    if "generalization" in report["tracks"]:
+        header, rows = effort_rows(report, "generalization")
+        out += ["", "## Control effort (track generalization; medians over the successful draws)", "",
+                _md_table(header, rows)]  # fmt: skip
     out += ["", "## Exposure (declared in the agents' metadata; unknown: no declaration)", "",
             _md_table(["policy", "status", "trained on", "selected on", "test sets touched"], exp_rows)]  # fmt: skip
     errs = _errors(report)
@@ -301,6 +338,7 @@ def plot_profiles(report: dict[str, Any], out_dir: Path | ResultDir) -> list[Pat
 
 __all__ = [
     "CSV_COLUMNS2",
+    "effort_rows",
     "plot_profiles",
     "render_csv2",
     "render_markdown2",

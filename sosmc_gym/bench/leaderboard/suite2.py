@@ -111,7 +111,8 @@ def relearned_ilc_result(ctx: Any, seed: int, n_trials: int = ILC_TRIALS) -> tup
     history = ilc.learn(env=RTRobotEnv(context=ctx), n_trials=n_trials, seed=seed + ILC_SEED_OFFSET)
     res = evaluate(ilc, context=ctx, seed=seed)
     trials = [{"trial": t.trial, "rms_r": t.rms_r, "rms_phi": t.rms_phi, "diverged": t.diverged} for t in history]
-    return draw_result(res.rms_r, res.rms_phi, res.diverged, res.divergence_time, res.reason), trials
+    return draw_result(res.rms_r, res.rms_phi, res.diverged, res.divergence_time, res.reason,
+                       effort=(res.rms_u, res.chattering)), trials  # fmt: skip
 
 
 def run_task(spec: PolicySpec, set_name: str, first: int, contexts: list[Any], seeds: list[int]) -> dict[str, Any]:

@@ -39,9 +39,11 @@ import numpy as np
 
 from ...errors import SosmcError
 from ...sim.context import Context
+from ...sim.metrics import effort_stats
 
 #: Keys of one draw's result (:func:`draw_result`).
-RESULT_KEYS = ("rms_r", "rms_phi", "rms", "diverged", "divergence_time", "reason", "error", "error_kind")
+RESULT_KEYS = ("rms_r", "rms_phi", "rms", "diverged", "divergence_time", "reason", "error", "error_kind", "rms_u",
+               "chattering")
 
 
 def draw_result(
@@ -52,17 +54,22 @@ def draw_result(
     reason: str = "",
     error: str = "",
     error_kind: str = "",
+    effort: tuple[Any, Any] | None = None,
 ) -> dict[str, Any]:
     """One draw's metrics: ``rms_r``, ``rms_phi``, ``rms = hypot`` [m] (None when diverged or failed),
     ``diverged``, ``divergence_time`` [s], ``reason``, ``error`` and ``error_kind`` (empty unless the policy
-    raised)."""
+    raised), and the applied command's ``rms_u`` [N, N m] and ``chattering`` (its total variation per second
+    [N/s, N m/s], :func:`sosmc_gym.sim.metrics.effort_stats`) from ``effort = (rms_u, chattering)``, None when
+    the run did not succeed or recorded no commands."""
     ok = not diverged and not error and rms_r is not None and rms_phi is not None
+    rms_u, chat = (None, None) if effort is None or not ok else ([float(v) for v in effort[0]],
+                                                                  [float(v) for v in effort[1]])  # fmt: skip
     r = float(rms_r) if ok else None
     p = float(rms_phi) if ok else None
     return {
         "rms_r": r, "rms_phi": p, "rms": float(np.hypot(r, p)) if ok else None,
         "diverged": bool(diverged or error), "divergence_time": divergence_time, "reason": reason,
-        "error": error, "error_kind": error_kind,
+        "error": error, "error_kind": error_kind, "rms_u": rms_u, "chattering": chat,
     }  # fmt: skip
 
 
@@ -119,18 +126,26 @@ def rollout_vector(
     out: list[dict[str, Any] | None] = [None] * n
     start = np.ones(n, dtype=bool)
     k = 0
+    commands: list[np.ndarray] = []  # the applied command of every step, (N, 2) each
     while not done.all():
         actions = act(obs, start, k)
         obs, _, term, trunc, info = env.step(np.asarray(actions, dtype=np.float32))
         start[:] = False
         k += 1
+        if "u" in info:
+            commands.append(np.array(info["u"], dtype=np.float64))
         new = (term | trunc) & ~done
         for i in np.flatnonzero(new):
             dt = float(info["divergence_time"][i])
             rr, rp = float(info["rms_r"][i]), float(info["rms_phi"][i])
             diverged = bool(info["diverged"][i]) or not (math.isfinite(rr) and math.isfinite(rp))
+            effort = None
+            if len(commands) == k:  # row i's episode is the first k steps
+                rms_u, _, chat = effort_stats(np.stack([c[i] for c in commands]), float(contexts[i].Ts))
+                effort = (rms_u, chat)
             out[i] = draw_result(None if math.isnan(rr) else rr, None if math.isnan(rp) else rp, diverged,
-                                 None if math.isnan(dt) else dt, str(info["reason"][i] or ""))  # fmt: skip
+                                 None if math.isnan(dt) else dt, str(info["reason"][i] or ""),
+                                 effort=effort)  # fmt: skip
         done |= new
     env.close()
     return [r for r in out if r is not None]
@@ -270,7 +285,8 @@ def run_agent_lockstep(
             obs[i] = o
             if term or trunc:
                 res = envs[i].unwrapped.result()
-                out[i] = draw_result(res.rms_r, res.rms_phi, res.diverged, res.divergence_time, res.reason)
+                out[i] = draw_result(res.rms_r, res.rms_phi, res.diverged, res.divergence_time, res.reason,
+                                     effort=(res.rms_u, res.chattering))  # fmt: skip
                 alive[i] = False
     return [r for r in out if r is not None]
 
@@ -300,7 +316,8 @@ def run_scalar(build: Callable[[Context], Any], contexts: Sequence[Context], see
                 raise
             out += failed_results(1, error_text(exc), stage)
             continue
-        out.append(draw_result(res.rms_r, res.rms_phi, res.diverged, res.divergence_time, res.reason))
+        out.append(draw_result(res.rms_r, res.rms_phi, res.diverged, res.divergence_time, res.reason,
+                               effort=(res.rms_u, res.chattering)))  # fmt: skip
     return out
 
 

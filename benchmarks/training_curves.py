@@ -1,0 +1,65 @@
+"""Training curves of ``sosmc-gym train --suite2`` runs: validation IQM of rho against steps, as PNG + CSV.
+
+``python benchmarks/training_curves.py RUN_DIR [RUN_DIR ...] --out docs/images/suite2_training`` reads each run's
+``final.json`` (its ``eval_history``: every ``--eval-freq`` evaluation on suite 2.0's validation set) and writes
+``OUT.csv`` (run, label, timesteps, n_failed, iqm_ratio, nominal rms_r, rms_phi) and ``OUT.png`` (the IQM of rho
+per run against the training steps; a run's label is its folder name).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+
+def curves(run_dir: Path) -> list[dict]:
+    """The validation evaluations of one run, in order."""
+    hist = json.loads((run_dir / "final.json").read_text())["eval_history"]
+    rows = []
+    for h in hist:
+        v, nom = h["validation"], h.get("nominal", {})
+        rows.append({"run": run_dir.name, "timesteps": h["timesteps"], "n_failed": v["n_failed"],
+                     "iqm_ratio": v["iqm_ratio"], "nominal_rms_r": nom.get("rms_r"),
+                     "nominal_rms_phi": nom.get("rms_phi")})  # fmt: skip
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("runs", nargs="+", type=Path)
+    p.add_argument("--out", type=Path, required=True, help="output stem (OUT.csv, OUT.png)")
+    args = p.parse_args(argv)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    all_rows = [r for d in args.runs for r in curves(d)]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with open(args.out.with_suffix(".csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(all_rows[0]))
+        w.writeheader()
+        w.writerows(all_rows)
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for d in args.runs:
+        rows = [r for r in all_rows if r["run"] == d.name]
+        style = "-" if "inv" in d.name else "--"
+        ax.plot([r["timesteps"] / 1e6 for r in rows], [r["iqm_ratio"] for r in rows], style, label=d.name)
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_xlabel("training steps [millions]")
+    ax.set_ylabel("validation IQM of rho (SOSMC gamma=100 = 1)")
+    ax.set_title("sosmc-gym train --suite2: residual PPO on suite 2.0's train set")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(args.out.with_suffix(".png"), dpi=120)
+    print(f"wrote {args.out.with_suffix('.csv')} and {args.out.with_suffix('.png')} ({len(all_rows)} evaluations)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
