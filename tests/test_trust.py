@@ -25,7 +25,7 @@ from sosmc_gym.errors import SosmcError
 from sosmc_gym.policies import agents
 from sosmc_gym.policies.ilc import ILCPolicy
 
-SHIPPED_AGENTS = ["ppo_direct", "ppo_residual_sosmc", "ppo_residual_sosmc_dr"]
+SHIPPED_AGENTS = ["ppo_direct", "ppo_residual_sosmc", "ppo_residual_sosmc_dr", "ppo_residual_sosmc_suite2"]
 REAL_DIR = agents.PRETRAINED_DIR
 
 
