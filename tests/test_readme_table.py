@@ -39,6 +39,8 @@ AGENT_RTOL = 2e-2
 AGENT_UNSTABLE_CELLS: set[tuple[str, str]] = {
     *(("RL ppo_direct", s) for s in ("slow_electrics", "payload", "noisy_sensors", "fast_circle", "randomized")),
     *(("RL ppo_residual_sosmc", s) for s in ("slow_electrics", "figure_eight", "randomized")),
+    # benchmarks/torch_reproducibility.out.txt: nominal 2.2e-3, randomized draw 5 33 %, draw 2 0.6 %
+    *(("RL ppo_residual_sosmc_suite2", s) for s in ("nominal", "randomized")),
 }
 
 #: Relative tolerance of an agent's score (a geometric mean over the 10 entries, so an entry's spread enters

@@ -174,7 +174,7 @@ def test_import_without_torch_in_path():
     code = ("import sys; import sosmc_gym, sosmc_gym.envs.wrappers, sosmc_gym.policies.agents, sosmc_gym.policies.ilc; "
             "import gymnasium as gym; "
             "gym.make('RTRobotResidual-v0').reset(); "
-            "assert len(sosmc_gym.policies.agents.list_shipped_agents()) == 3; "  # hash checks only, nothing unpickled
+            "assert len(sosmc_gym.policies.agents.list_shipped_agents()) == 4; "  # hash checks only, nothing unpickled
             "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules, 'torch imported'")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert out.returncode == 0, out.stderr

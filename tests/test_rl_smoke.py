@@ -30,6 +30,15 @@ from sosmc_gym.policies.agents import LoadedAgent, list_shipped_agents, load_age
 #: scenarios amplify the difference in closed loop (up to 50 % on slow_electrics, 32 % on payload):
 #: no test compares those across machines.
 TORCH_CROSS_CPU_RTOL = 5e-3
+#: Agents whose nominal loop amplifies the kernels' differences more: the same benchmark measured a spread of
+#: 3.1e-3 (rms_r) and 4.0e-3 (rms_phi) for ppo_residual_sosmc_suite2 (benchmarks/torch_reproducibility.out.txt);
+#: the tolerance keeps the factor of 20.
+AGENT_NOMINAL_RTOL = {"ppo_residual_sosmc_suite2": 8e-2}
+
+
+def nominal_rtol(name: str) -> float:
+    """The cross-CPU tolerance of a shipped agent's nominal rms_r and rms_phi."""
+    return AGENT_NOMINAL_RTOL.get(name, TORCH_CROSS_CPU_RTOL)
 
 TINY = {
     "ppo": ["--n-envs", "2", "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_epochs=1"],
@@ -180,8 +189,8 @@ def test_shipped_agents_load_and_evaluate():
         # torch inference, stored on the training machine and recomputed on this CPU: cross-CPU tolerance
         assert res.diverged == stored["diverged"]
         if not res.diverged:
-            assert res.rms_r == pytest.approx(stored["rms_r"], rel=TORCH_CROSS_CPU_RTOL), path.name
-            assert res.rms_phi == pytest.approx(stored["rms_phi"], rel=TORCH_CROSS_CPU_RTOL), path.name
+            assert res.rms_r == pytest.approx(stored["rms_r"], rel=nominal_rtol(path.stem)), path.name
+            assert res.rms_phi == pytest.approx(stored["rms_phi"], rel=nominal_rtol(path.stem)), path.name
         if meta["task"] == "residual" and meta["randomize"] is None:
             # torch inference against the reference controller: the margin (11x) dwarfs the 2.4e-4 spread
             assert res.rms_r < ref.rms_r
@@ -221,8 +230,8 @@ def test_shipped_agents_within_tolerance_on_other_cpu_kernels(var, value):
     for name, (rms_r, rms_phi) in json.loads(out.stdout.splitlines()[-1]).items():
         stored = load_agent(name).metadata["evaluation"]["nominal"]
         # torch inference on emulated other-CPU kernels against the training machine's numbers
-        assert rms_r == pytest.approx(stored["rms_r"], rel=TORCH_CROSS_CPU_RTOL), name
-        assert rms_phi == pytest.approx(stored["rms_phi"], rel=TORCH_CROSS_CPU_RTOL), name
+        assert rms_r == pytest.approx(stored["rms_r"], rel=nominal_rtol(name)), name
+        assert rms_phi == pytest.approx(stored["rms_phi"], rel=nominal_rtol(name)), name
 
 
 @pytest.mark.slow
