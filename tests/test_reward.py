@@ -274,11 +274,10 @@ def _actions(n: int, t: int) -> np.ndarray:
     return a
 
 
-@pytest.mark.parametrize("options", REWARD_OPTIONS)
-def test_scalar_and_batched_rewards_are_bit_equal(options):
-    n = 3
-    venv = RTRobotVectorEnv(n, n_revolutions=0.5, **options)
-    scalars = [RTRobotEnv(n_revolutions=0.5, **options) for _ in range(n)]
+def _lockstep_terminations(venv, scalars) -> int:
+    """Step the batched env and its scalar twins with the same actions; every reward, flag and reward term is
+    equal bit for bit. Returns how many rows terminated (diverged)."""
+    n = len(scalars)
     venv.reset(seed=0)
     for i, e in enumerate(scalars):
         e.reset(seed=i)
@@ -298,7 +297,15 @@ def test_scalar_and_batched_rewards_are_bit_equal(options):
                 n_term += int(tte)
         if not live.any():
             break
-    assert n_term >= 2  # the penalty was charged (with options that have it)
+    return n_term
+
+
+@pytest.mark.parametrize("options", REWARD_OPTIONS)
+def test_scalar_and_batched_rewards_are_bit_equal(options):
+    n = 3
+    venv = RTRobotVectorEnv(n, n_revolutions=0.5, **options)
+    scalars = [RTRobotEnv(n_revolutions=0.5, **options) for _ in range(n)]
+    assert _lockstep_terminations(venv, scalars) >= 2  # the penalty was charged (with options that have it)
 
 
 @pytest.mark.parametrize("options", REWARD_OPTIONS)
@@ -307,23 +314,4 @@ def test_scalar_and_batched_residual_rewards_are_bit_equal(options):
     scale = (1000.0, 4000.0)  # a residual of 4 x the actuator limit: SOSMC in the loop cannot stop a divergence
     venv = RTRobotResidualVectorEnv(n, scale=scale, n_revolutions=0.5, **options)
     scalars = [make_residual_env(scale=scale, n_revolutions=0.5, **options) for _ in range(n)]
-    venv.reset(seed=0)
-    for i, e in enumerate(scalars):
-        e.reset(seed=i)
-    live = np.ones(n, dtype=bool)
-    n_term = 0
-    for t in range(120):
-        a = _actions(n, t)
-        _, r, te, tr, info = venv.step(a)
-        for i in np.flatnonzero(live):
-            _, rr, tte, ttr, ii = scalars[i].step(a[i])
-            assert r[i] == rr, (t, i)
-            assert (te[i], tr[i]) == (tte, ttr)
-            for key in REWARD_KEYS:
-                assert info[key][i] == ii[key], (key, t, i)
-            if tte or ttr:
-                live[i] = False
-                n_term += int(tte)
-        if not live.any():
-            break
-    assert n_term >= 1
+    assert _lockstep_terminations(venv, scalars) >= 1
