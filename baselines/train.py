@@ -310,8 +310,6 @@ class _Suite2Evaluator:
     set is ever run.
     """
 
-    scenarios: tuple = ()
-
     def __init__(self) -> None:
         from sosmc_gym.bench.suite2 import get_set
         from sosmc_gym.bench.suite2.batch import run_controller_batch
