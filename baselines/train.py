@@ -100,12 +100,15 @@ def resolve_trajectory(spec: Any) -> Any:
 
 
 def wrappers_spec(residual: str, scale: tuple[float, float], gamma: float,
-                  observation: str = "full") -> dict[str, Any]:
+                  observation: str = "full", history: int = 0) -> dict[str, Any]:
     """The metadata ``"wrappers"`` entry of a task (``observation``: the residual observation, ``"full"`` or
-    ``"invariant"``, :class:`sosmc_gym.envs.wrappers.ResidualAction`; recorded only when not the full one)."""
+    ``"invariant"``, :class:`sosmc_gym.envs.wrappers.ResidualAction`; recorded only when not the full one;
+    ``history``: the samples of memory appended to it, recorded only when not 0)."""
     if residual == "none":
         if observation != "full":
             raise SosmcError(f"--observation {observation} is a residual observation: not with --residual none")
+        if history:
+            raise SosmcError(f"--history {history} extends the residual observation: not with --residual none")
         return {"residual": None}
     from sosmc_gym.envs.wrappers import BASE_CONTROLLERS
 
@@ -117,6 +120,8 @@ def wrappers_spec(residual: str, scale: tuple[float, float], gamma: float,
                                         "scale": [float(scale[0]), float(scale[1])]}}
     if observation != "full":
         out["observation"] = observation
+    if history:
+        out["history"] = int(history)
     return out
 
 
@@ -206,7 +211,8 @@ def native_train_env(wrappers: dict[str, Any], env_kwargs: dict[str, Any], rando
     base_kw = {k: v for k, v in res.get("base_kwargs", {}).items() if k != "alpha"}  # alpha: the rows' contexts
     return RTRobotResidualVectorEnv(n_envs, base=res["base"], scale=tuple(res["scale"]), context=contexts,
                                     context_space=space, autoreset_mode="SameStep",
-                                    observation=wrappers.get("observation", "full"), **base_kw, **shared)  # fmt: skip
+                                    observation=wrappers.get("observation", "full"), **base_kw, **shared,
+                                    **({"history": wrappers["history"]} if wrappers.get("history") else {}))  # fmt: skip
 
 
 #: The keys of the metadata's ``"versions"`` entry (a subset of :func:`sosmc_gym.provenance.versions`).
@@ -477,6 +483,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--observation", choices=("full", "invariant"), default="full",
                    help="the residual agent's observation: full (26 features, with the episode clock) or invariant "
                         "(21: no clock, no absolute angle, angular channels signed by the path's sense)")
+    p.add_argument("--history", type=int_range(0, 64), default=0, metavar="K",
+                   help="memory: append the last K samples' base command, sliding variables and residual actions to "
+                        "the residual observation (0: none)")  # fmt: skip
     p.add_argument("--suite2", action="store_true",
                    help="train on suite 2.0's train distribution (each row draws a new context at each reset) and "
                         "keep the best checkpoint on its validation set (the exposure the agent declares); "
@@ -575,6 +584,8 @@ def run_name(args: argparse.Namespace) -> str:
     suffix = "_dr" if args.randomize else "_suite2" if getattr(args, "suite2", False) else ""
     if getattr(args, "observation", "full") != "full":
         suffix += "_inv"
+    if getattr(args, "history", 0):
+        suffix += f"_h{args.history}"
     return f"{args.algo}_{task}{'' if task == 'direct' else '_' + args.residual}{suffix}"
 
 
@@ -659,7 +670,8 @@ def run(
     if args.resume is not None and not Path(args.resume).is_file():
         raise SosmcError(f"--resume checkpoint not found: {str(args.resume)!r}")
     context = getattr(args, "context", None)
-    wrappers_spec(args.residual, tuple(args.scale), args.gamma_base, getattr(args, "observation", "full"))  # checks
+    wrappers_spec(args.residual, tuple(args.scale), args.gamma_base, getattr(args, "observation", "full"),
+                  getattr(args, "history", 0))  # checks
     if getattr(args, "suite2", False):
         vec = getattr(args, "vec", "native")
         given = [o for o, on in (("--randomize", args.randomize), ("--context", context is not None),
@@ -724,7 +736,8 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
     torch.set_num_threads(args.threads)
     set_random_seed(args.seed)
 
-    wrappers = wrappers_spec(args.residual, tuple(args.scale), args.gamma_base, getattr(args, "observation", "full"))
+    wrappers = wrappers_spec(args.residual, tuple(args.scale), args.gamma_base, getattr(args, "observation", "full"),
+                  getattr(args, "history", 0))
     context = getattr(args, "context", None)
     if context is not None and wrappers["residual"] is not None:
         wrappers["residual"]["base_kwargs"]["alpha"] = float(context.alpha)  # the context's initial estimate

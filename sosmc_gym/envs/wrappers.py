@@ -114,6 +114,48 @@ def path_sense(phi_dot_d: np.ndarray | float) -> np.ndarray:
     return np.where(np.asarray(phi_dot_d, dtype=np.float64) < 0.0, -1.0, 1.0)
 
 
+#: The channels of the residual observation a memory (``history=K``) keeps per past sample: the base command
+#: and the sliding variables (names as in the observation), then the agent's own action (clipped to [-1, 1]).
+HISTORY_CHANNELS = ("u_base_F/50N", "u_base_T/100Nm", "s_r/3e-4", "s_phi/5e-4", "s_dot_r/1.5e-3",
+                    "s_dot_phi/7e-3")  # fmt: skip
+#: Entries per remembered sample: the :data:`HISTORY_CHANNELS` and the 2 action components.
+N_HISTORY_ENTRIES = len(HISTORY_CHANNELS) + 2
+#: ``history=``: at most this many remembered samples.
+MAX_HISTORY = 64
+
+
+def check_history(history: Any) -> int:
+    """``history`` as an int in ``[0, MAX_HISTORY]``, else :class:`SosmcError` naming it."""
+    if isinstance(history, (bool, np.bool_)) or not isinstance(history, (int, np.integer)) \
+            or not 0 <= int(history) <= MAX_HISTORY:
+        raise SosmcError(f"history must be an int of remembered samples in [0, {MAX_HISTORY}], got {history!r}")
+    return int(history)
+
+
+def history_index(obs_names: Sequence[str]) -> np.ndarray:
+    """Indices into a residual observation (``obs_names``: full or invariant) of :data:`HISTORY_CHANNELS`
+    (in the invariant one the angular channels are the ``sigma_``-signed ones)."""
+    names = list(obs_names)
+    return np.array([names.index(n) if n in names else names.index("sigma_" + n) for n in HISTORY_CHANNELS])
+
+
+def history_names(obs_names: Sequence[str], history: int) -> tuple[str, ...]:
+    """Names of the memory features appended to ``obs_names`` by ``history`` (newest sample first):
+    ``"<name>@k-j"`` for ``j = 1..history``, the channels then ``"a_F"``, ``"a_T"``."""
+    base = [obs_names[i] for i in history_index(obs_names)] + ["a_F", "a_T"]
+    return tuple(f"{n}@k-{j}" for j in range(1, history + 1) for n in base)
+
+
+def push_history(memory: np.ndarray, features: np.ndarray, action: np.ndarray, index: np.ndarray) -> None:
+    """Shift ``memory`` (float32, shape (..., K * N_HISTORY_ENTRIES), newest first) by one sample in place and
+    write the sample just left behind: ``features[..., index]`` (its observation's channels) and ``action``
+    (the action taken there, clipped to [-1, 1])."""
+    m = N_HISTORY_ENTRIES
+    memory[..., m:] = memory[..., :-m].copy()
+    memory[..., : m - 2] = features[..., index]
+    memory[..., m - 2 : m] = np.clip(action, -1.0, 1.0)
+
+
 def invariant_features(full: np.ndarray, sigma: np.ndarray | float) -> np.ndarray:
     """The invariant residual observation from the full one: its 21 features, the phi-channels times ``sigma``.
 
@@ -247,7 +289,18 @@ class ResidualAction(gym.Wrapper):
     | base | str or ReferenceController | "sosmc" | - | base controller: a name in ``BASE_CONTROLLERS`` or an instance |
     | scale | tuple of float | (10.0, 20.0) | N, N m | residual bound per joint |
     | observation | str | "full" | - | ``"full"`` (26 features) or ``"invariant"`` (21, sigma-signed action) |
+    | history | int | 0 | samples | memory: the last ``history`` samples' channels appended (below) |
     | **base_kwargs | | | | constructor overrides of a named base (``gamma``, ``alpha``) |
+
+    ## Memory (``history=K``)
+
+    With ``K > 0`` the observation is followed by ``K * 8`` features (:func:`history_names`): for each of the
+    last ``K`` samples ``k-1, ..., k-K`` (newest first) that sample's :data:`HISTORY_CHANNELS` (``u_base``, ``s``,
+    ``s_dot`` as they were observed, sigma-signed in the invariant observation) and the action the agent took
+    there, clipped to ``[-1, 1]``; zeros before the episode's first sample. A memoryless policy sees, per sample,
+    only where the base controller stands; with the history it can see how the plant answered the last commands
+    (the actuator lag ``tau_e``, the mass and inertia errors the adaptation has not absorbed yet), an adaptation
+    signal in the sense of RMA's state-action history (Kumar et al., 2021).
 
     The base controller's initial estimate scale ``alpha`` can be changed between episodes with
     :meth:`set_base_alpha` (domain randomization, off-nominal scenarios).
@@ -259,11 +312,13 @@ class ResidualAction(gym.Wrapper):
         base: str | ReferenceController = "sosmc",
         scale: Sequence[float] = DEFAULT_RESIDUAL_SCALE,
         observation: str = "full",
+        history: int = 0,
         **base_kwargs: Any,
     ) -> None:
         super().__init__(env)
         self._rt = _rtrobot(env)
         self.observation_kind = check_residual_observation(observation)
+        self.history = check_history(history)
         self._invariant = observation == "invariant"
         sc = np.broadcast_to(np.asarray(scale, dtype=np.float64), (2,))
         for j, v in enumerate(sc):
@@ -274,8 +329,13 @@ class ResidualAction(gym.Wrapper):
         self.base_controller.bind_env(self._rt)
         self._u_max = np.asarray(self._rt.u_max)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.obs_names = INVARIANT_OBS_NAMES if self._invariant else RESIDUAL_OBS_NAMES
+        names = INVARIANT_OBS_NAMES if self._invariant else RESIDUAL_OBS_NAMES
+        self._n_base = len(names)
+        self._hist_index = history_index(names)
+        self.obs_names = names + history_names(names, self.history)
         self.observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, shape=(len(self.obs_names),), dtype=np.float32)
+        self._memory = np.zeros(self.history * N_HISTORY_ENTRIES, dtype=np.float32)
+        self._last = np.zeros(self._n_base, dtype=np.float32)  # the last observation's own features
         self._theta_nom = np.asarray(THETA_HAT_NOMINAL)
         self._u_base = np.zeros(2)
         self._sigma = 1.0  # path_sense of the last observation (the invariant observation's action sign)
@@ -292,7 +352,8 @@ class ResidualAction(gym.Wrapper):
         self.base_controller.bind_env(self._rt)
 
     def _features(self, obs: np.ndarray) -> np.ndarray:
-        """Compute ``u_base`` for ``obs`` (advancing the controller) and build the extended observation."""
+        """Compute ``u_base`` for ``obs`` (advancing the controller) and build the extended observation
+        without the memory."""
         ctrl = self.base_controller
         self._u_base = ctrl.compute(obs)
         if isinstance(ctrl, AdaptiveSOSMC):
@@ -329,7 +390,8 @@ class ResidualAction(gym.Wrapper):
         self._u_max = np.asarray(self._rt.u_max)
         self._omega = 2.0 * np.pi / self._rt.trajectory.period
         self.base_controller.reset()
-        return self._features(obs), {**info, "u_base": self._u_base.copy()}
+        self._memory[:] = 0.0
+        return self._remember(self._features(obs), None), {**info, "u_base": self._u_base.copy()}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = np.asarray(action, dtype=np.float64).reshape(-1)
@@ -344,8 +406,18 @@ class ResidualAction(gym.Wrapper):
         info = {**info, "u_base": self._u_base.copy(), "u_residual": u_res}
         if terminated or truncated:
             # no further command is needed; keep the features finite without advancing the controller twice
-            return self._features_frozen(obs), reward, terminated, truncated, info
-        return self._features(obs), reward, terminated, truncated, info
+            return self._remember(self._features_frozen(obs), a), reward, terminated, truncated, info
+        return self._remember(self._features(obs), a), reward, terminated, truncated, info
+
+    def _remember(self, features: np.ndarray, action: np.ndarray | None) -> np.ndarray:
+        """The observation: ``features`` followed by the memory, which first takes in the last sample (its
+        features and ``action``, the action taken there; None at a reset: the memory stays empty)."""
+        if not self.history:
+            return features
+        if action is not None:
+            push_history(self._memory, self._last, action, self._hist_index)
+        self._last = features
+        return np.concatenate([features, self._memory])
 
     def _features_frozen(self, obs: np.ndarray) -> np.ndarray:
         # At the episode's end the controller's command for the last sample is never used;
@@ -355,7 +427,7 @@ class ResidualAction(gym.Wrapper):
             return self._features(o)
         except SosmcError:
             self._sigma = 1.0
-            return np.zeros(self.observation_space.shape, dtype=np.float32)
+            return np.zeros(self._n_base, dtype=np.float32)
 
 
 class DomainRandomization(gym.Wrapper):

@@ -131,7 +131,8 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
     wrappers : dict
         ``{"residual": {"base": name, "base_kwargs": {...}, "scale": [N, N m]}}`` for a residual
         agent (with ``"observation": "invariant"`` beside ``"residual"``: the invariant residual
-        observation, :class:`ResidualAction`'s ``observation``; absent: ``"full"``), or
+        observation, :class:`ResidualAction`'s ``observation``; absent: ``"full"``; and ``"history": K``:
+        the memory of the last K samples appended, :class:`ResidualAction`'s ``history``; absent: 0), or
         ``{"residual": None}`` for a direct agent (then :class:`ScaledObservation`);
         ``{"residual": None, "observation": "raw"}`` for a direct agent on the env's own
         observations (a plain SB3 or RL Zoo model of ``RTRobot-v0``: no wrapper).
@@ -155,6 +156,9 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
             if isinstance(e, ResidualAction) and e.observation_kind != observation:
                 raise SosmcError(f"env is already wrapped with a ResidualAction of the {e.observation_kind!r} "
                                  f"observation, but the agent acts on the {observation!r} one")
+            if isinstance(e, ResidualAction) and e.history != int(wrappers.get("history", 0)):
+                raise SosmcError(f"env is already wrapped with a ResidualAction of history {e.history}, but the "
+                                 f"agent acts on history {int(wrappers.get('history', 0))}")
             if base_alpha is not None and isinstance(e, ResidualAction) and e.base_alpha != base_alpha:
                 e.set_base_alpha(base_alpha)
             return env
@@ -166,7 +170,8 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
     kw = dict(res.get("base_kwargs", {}))
     if base_alpha is not None:
         kw["alpha"] = float(base_alpha)
-    return ResidualAction(env, base=res["base"], scale=tuple(res["scale"]), observation=observation, **kw)
+    history = {"history": int(wrappers["history"])} if wrappers.get("history") else {}
+    return ResidualAction(env, base=res["base"], scale=tuple(res["scale"]), observation=observation, **history, **kw)
 
 
 def residual_observation(wrappers: dict[str, Any]) -> str | None:

@@ -221,7 +221,8 @@ def agent_vector_env(agent: Any, contexts: Sequence[Context]) -> Any:
         return None
     return RTRobotResidualVectorEnv(len(contexts), base=res["base"], scale=tuple(res["scale"]), gamma=kw.get("gamma"),
                                     observation=wrappers.get("observation", "full"),
-                                    context=list(contexts))  # fmt: skip
+                                    context=list(contexts),
+                                    **({"history": wrappers["history"]} if wrappers.get("history") else {}))  # fmt: skip
 
 
 def run_agent_batch(agent: Any, contexts: Sequence[Context], seeds: Sequence[int]) -> list[dict[str, Any]]:
