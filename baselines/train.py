@@ -209,10 +209,11 @@ def native_train_env(wrappers: dict[str, Any], env_kwargs: dict[str, Any], rando
         return RTRobotScaledVectorEnv(n_envs, context=contexts, context_space=space, autoreset_mode="SameStep",
                                       **shared)  # fmt: skip
     base_kw = {k: v for k, v in res.get("base_kwargs", {}).items() if k != "alpha"}  # alpha: the rows' contexts
+    memory = {"history": int(wrappers["history"])} if wrappers.get("history") else {}
     return RTRobotResidualVectorEnv(n_envs, base=res["base"], scale=tuple(res["scale"]), context=contexts,
                                     context_space=space, autoreset_mode="SameStep",
                                     observation=wrappers.get("observation", "full"), **base_kw, **shared,
-                                    **({"history": wrappers["history"]} if wrappers.get("history") else {}))  # fmt: skip
+                                    **memory)  # fmt: skip
 
 
 #: The keys of the metadata's ``"versions"`` entry (a subset of :func:`sosmc_gym.provenance.versions`).

@@ -217,12 +217,12 @@ def agent_vector_env(agent: Any, contexts: Sequence[Context]) -> Any:
     if res is None:
         return RTRobotScaledVectorEnv(len(contexts), context=list(contexts))
     kw = dict(res.get("base_kwargs") or {})
+    memory = {"history": int(wrappers["history"])} if wrappers.get("history") else {}
     if not isinstance(res.get("base"), str) or set(kw) - {"gamma", "alpha", "theta_hat0"}:
         return None
     return RTRobotResidualVectorEnv(len(contexts), base=res["base"], scale=tuple(res["scale"]), gamma=kw.get("gamma"),
                                     observation=wrappers.get("observation", "full"),
-                                    context=list(contexts),
-                                    **({"history": wrappers["history"]} if wrappers.get("history") else {}))  # fmt: skip
+                                    context=list(contexts), **memory)  # fmt: skip
 
 
 def run_agent_batch(agent: Any, contexts: Sequence[Context], seeds: Sequence[int]) -> list[dict[str, Any]]:
