@@ -62,6 +62,7 @@ from .vector_env import (
 from .wrappers import (
     DEFAULT_RESIDUAL_SCALE,
     INVARIANT_OBS_NAMES,
+    N_HISTORY_ENTRIES,
     N_RESIDUAL_OBS,
     OBS_CLIP,
     OBS_SCALE,
@@ -71,10 +72,14 @@ from .wrappers import (
     SCALED_OBS_NAMES,
     THETA_SCALE,
     U_SCALE,
+    check_history,
     check_residual_observation,
+    history_index,
+    history_names,
     invariant_features,
     make_base_controller,
     path_sense,
+    push_history,
 )
 
 #: A context sampler, ``sampler(rng, row) -> Context`` (``rng``: the row's generator).
@@ -363,6 +368,7 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
     | gamma | float or None | None | SI | adaptation gain of a named adaptive base (default 100) |
     | alpha | float or None | None | 1 | initial-estimate scale of every row; None: each row's ``context.theta_hat0`` |
     | observation | str | "full" | - | ``"full"`` (26 features) or ``"invariant"`` (21, no clock, sigma-signed action) |
+    | history | int | 0 | samples | memory of the last ``history`` samples, as ResidualAction's (its "Memory") |
     | context | Context or list | Context() | - | one task for every row, or one per row |
     | context_space | ContextSpace, sampler or list | None | - | draw each row's context at each of its resets |
     | autoreset_mode | str | "NextStep" | - | ``"NextStep"`` or ``"SameStep"`` (needed with ``context_space``) |
@@ -396,12 +402,14 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
         gamma: float | None = None,
         alpha: float | None = None,
         observation: str = "full",
+        history: int = 0,
         context: Context | Sequence[Context] | None = None,
         context_space: Any = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         **env_kwargs: Any,
     ) -> None:
         self.observation_kind = check_residual_observation(observation)
+        self.history = check_history(history)
         self._invariant = observation == "invariant"
         sc = np.broadcast_to(np.asarray(scale, dtype=np.float64), (2,))
         for j, v in enumerate(sc):
@@ -422,11 +430,17 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
         self._is_sosmc = isinstance(ctrl, AdaptiveSOSMC)
         self._has_e = isinstance(ctrl, (AdaptiveSOSMC, Kelly))
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.obs_names = INVARIANT_OBS_NAMES if self._invariant else RESIDUAL_OBS_NAMES
+        names = INVARIANT_OBS_NAMES if self._invariant else RESIDUAL_OBS_NAMES
+        self._n_base = len(names)
+        self._hist_index = history_index(names)
+        self.obs_names = names + history_names(names, self.history)
         n_feat = len(self.obs_names)
         self.single_observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, shape=(n_feat,), dtype=np.float32)
         super().__init__(num_envs, context, context_space, autoreset_mode, env_kwargs)
         n = self.num_envs
+        self._memory = np.zeros((n, self.history * N_HISTORY_ENTRIES), dtype=np.float32)
+        self._last = np.zeros((n, self._n_base), dtype=np.float32)  # each row's last observation without memory
+        self._taken = np.zeros((n, 2))  # the actions of the step being taken, clipped to [-1, 1]
         self._sigma = np.ones(n)  # each row's path_sense of its current observation (1 for "full")
         self._state = np.zeros((n, N_CTRL_STATE))
         self._gains = np.repeat(ctrl.gains.as_array(ctrl.gamma, ctrl.alpha, self._modified, ctrl.theta_hat0)[None],
@@ -477,6 +491,27 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
             self._state[idx], self._u_base[idx], self._diag[idx] = st, u, dg
 
     def _features(self, obs: np.ndarray, rows: np.ndarray | None, fresh: bool, frozen: bool) -> np.ndarray:
+        own = self._own_features(obs, rows, fresh, frozen)
+        if not self.history:
+            return own
+        # as ResidualAction: the memory takes in each row's last sample (its features and the action taken
+        # there) unless the row starts an episode, where it is emptied
+        if rows is None:
+            if fresh:
+                self._memory[:] = 0.0
+            else:
+                push_history(self._memory, self._last, self._taken, self._hist_index)
+            self._last[:] = own
+            return np.concatenate([own, self._memory], axis=1)
+        mem = np.zeros((rows.size, self._memory.shape[1]), dtype=np.float32) if fresh else self._memory[rows]
+        if not fresh:
+            push_history(mem, self._last[rows], self._taken[rows], self._hist_index)
+        self._memory[rows] = mem
+        self._last[rows] = own
+        return np.concatenate([own, mem], axis=1)
+
+    def _own_features(self, obs: np.ndarray, rows: np.ndarray | None, fresh: bool, frozen: bool) -> np.ndarray:
+        """The observation of ``rows`` without the memory (advancing their base controllers)."""
         o = np.asarray(obs, dtype=np.float64)
         if frozen:  # as the scalar wrapper at the episode's end: the measurement may be huge after a divergence
             o = np.nan_to_num(o, nan=0.0, posinf=0.0, neginf=0.0)
@@ -504,7 +539,8 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
             a = np.asarray(actions, dtype=np.float64)
         else:
             a = check_actions(actions, shape, "actions")
-        u_res = self._scale * np.clip(a, -1.0, 1.0)
+        self._taken = np.clip(a, -1.0, 1.0)
+        u_res = self._scale * self._taken
         if self._invariant:
             u_res[:, 1] *= self._sigma  # exact: each row acts in its path's turning sense
         u_base = self._u_base.copy()
