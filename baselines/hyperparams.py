@@ -10,7 +10,8 @@ or ``"direct"`` (the agent commands ``u`` itself, observation scaled by
   Rewards), given explicitly so that the shipped agents' training task stays the one they were trained on
   whatever the env's defaults;
 - ``model``: keyword arguments of the SB3 algorithm's constructor; ``policy_kwargs`` holds
-  ``net_arch`` (an MLP) and, where relevant, ``log_std_init``; activation names are strings
+  ``net_arch`` (an MLP) and, where relevant, ``log_std_init`` (and for ``recurrent_ppo``, sb3-contrib's
+  RecurrentPPO, its LSTM: :data:`LSTM_POLICY_KWARGS`); activation names are strings
   resolved to ``torch.nn`` classes at build time (no torch import here).
 
 The residual agents train on the quadratic reward ``-(e_r^2 + e_phi^2) / l^2`` with ``l = 1e-4 m`` (SOSMC
@@ -41,6 +42,12 @@ TRAIN_ENV: dict[str, Any] = {"reward": "quadratic", "reward_length_scale": 1e-4,
 #: ``log(1 + (0.25 m / l)^2) = 15.65``).
 TRAIN_ENV_DIRECT: dict[str, Any] = {"reward": "log", "reward_length_scale": 1e-4, "reward_clip": 20.0,
                                     "divergence_penalty": 16.0}  # fmt: skip
+
+#: The recurrent part of RecurrentPPO's ``MlpLstmPolicy`` (sb3_contrib.common.recurrent.policies): one LSTM layer of
+#: 64 units for the actor and a separate one for the critic (``shared_lstm`` False, ``enable_critic_lstm`` True).
+#: Its state is reset at each episode start and carried over the samples of an episode.
+LSTM_POLICY_KWARGS: dict[str, Any] = {"lstm_hidden_size": 64, "n_lstm_layers": 1, "shared_lstm": False,
+                                      "enable_critic_lstm": True}  # fmt: skip
 
 HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
     ("ppo", "residual"): {
@@ -75,6 +82,42 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
             # actions are u / u_max with u_max = (250 N, 1000 N m); the start needs hundreds of N m, so
             # exploration must be wide: exp(-1) = 0.37 (with exp(-4) the agent never left the start)
             "policy_kwargs": {"net_arch": [128, 128], "log_std_init": -1.0, "activation_fn": "tanh"},
+        },
+    },
+    # sb3-contrib's RecurrentPPO (MlpLstmPolicy): PPO's entries and an LSTM of 64 units before the actor's MLP and
+    # another before the critic's (issue 16: an agent with memory against the memoryless PPO, at the same budget)
+    ("recurrent_ppo", "residual"): {
+        "n_envs": 8,
+        "env": TRAIN_ENV,
+        "model": {
+            "n_steps": 400,
+            "batch_size": 400,
+            "n_epochs": 10,
+            "learning_rate": 3e-4,
+            "gamma": 0.98,
+            "gae_lambda": 0.95,
+            "clip_range": 0.2,
+            "ent_coef": 0.0,
+            "max_grad_norm": 0.5,
+            "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5, "activation_fn": "tanh",
+                              **LSTM_POLICY_KWARGS},
+        },
+    },
+    ("recurrent_ppo", "direct"): {
+        "n_envs": 8,
+        "env": TRAIN_ENV_DIRECT,
+        "model": {
+            "n_steps": 400,
+            "batch_size": 400,
+            "n_epochs": 10,
+            "learning_rate": 3e-4,
+            "gamma": 0.98,
+            "gae_lambda": 0.95,
+            "clip_range": 0.2,
+            "ent_coef": 0.0,
+            "max_grad_norm": 0.5,
+            "policy_kwargs": {"net_arch": [128, 128], "log_std_init": -1.0, "activation_fn": "tanh",
+                              **LSTM_POLICY_KWARGS},
         },
     },
     ("sac", "residual"): {
@@ -146,11 +189,15 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
 #: The native batched path of ``sosmc-gym train`` (``--vec native``, the default): per (algorithm, task) the
 #: ``n_envs`` and model overrides that replace the table's there. PPO runs 64 rows (the batched env's step costs
 #: about as much for 64 rows as the scalar path's for 8, benchmarks/train_speed.py) with ``n_steps`` 50, so a
-#: rollout holds the same 3200 samples and the update schedule per sample is the table's; SAC and TD3 keep one
-#: env (one gradient step per env step: more rows would change the algorithm, not only its speed).
+#: rollout holds the same 3200 samples and the update schedule per sample is the table's (RecurrentPPO as PPO:
+#: its rollouts are then 50-sample pieces of the rows' episodes, the LSTM state carried from one rollout to the
+#: next); SAC and TD3 keep one env (one gradient step per env step: more rows would change the algorithm, not only
+#: its speed).
 NATIVE: dict[tuple[str, str], dict[str, Any]] = {
     ("ppo", "residual"): {"n_envs": 64, "model": {"n_steps": 50}},
     ("ppo", "direct"): {"n_envs": 64, "model": {"n_steps": 50}},
+    ("recurrent_ppo", "residual"): {"n_envs": 64, "model": {"n_steps": 50}},
+    ("recurrent_ppo", "direct"): {"n_envs": 64, "model": {"n_steps": 50}},
     ("sac", "residual"): {"n_envs": 1, "model": {}},
     ("sac", "direct"): {"n_envs": 1, "model": {}},
     ("td3", "residual"): {"n_envs": 1, "model": {}},
@@ -183,7 +230,10 @@ DR_ENV_VARIANTS: tuple[dict[str, Any], ...] = (
     {},
 )
 
-ALGOS = ("ppo", "sac", "td3")
+#: ``--algo``: Stable-Baselines3's PPO, SAC, TD3 and sb3-contrib's RecurrentPPO (``pip install sb3-contrib``).
+ALGOS = ("ppo", "sac", "td3", "recurrent_ppo")
+#: The algorithms that collect whole rollouts of ``n_envs * n_steps`` samples (on-policy).
+ON_POLICY = ("ppo", "recurrent_ppo")
 TASKS = ("residual", "direct")
 
 
@@ -255,10 +305,15 @@ class _PolicyKwargs:
 
     def __init__(self, algo: str) -> None:
         self.keys: dict[str, Any] = {"net_arch": None, "activation_fn": _Either(literals=("tanh", "relu"))}
-        if algo in ("ppo", "sac"):
+        if algo in ("ppo", "sac", "recurrent_ppo"):
             self.keys["log_std_init"] = float_range(-20.0, 2.0)
-        if algo == "ppo":
+        if algo in ON_POLICY:
             self.keys["ortho_init"] = _Bool()
+        if algo == "recurrent_ppo":  # MlpLstmPolicy's recurrent part (LSTM_POLICY_KWARGS)
+            self.keys["lstm_hidden_size"] = int_range(1, 4096)
+            self.keys["n_lstm_layers"] = int_range(1, 16)
+            self.keys["shared_lstm"] = _Bool()
+            self.keys["enable_critic_lstm"] = _Bool()
         if algo in ("sac", "td3"):
             self.keys["n_critics"] = int_range(1, 10)
             self.keys["share_features_extractor"] = _Bool()
@@ -289,14 +344,16 @@ def _model_parameters() -> dict[str, dict[str, Any]]:
                   "tau": float_range(0.0, 1.0, lo_open=True), "train_freq": int_range(1, 10**6),
                   "gradient_steps": int_range(1, 10**6, special={-1: "as many as env steps"}),
                   "n_steps": int_range(1, 1000), "action_noise_std": float_range(0.0, 10.0)}  # fmt: skip
+    on_policy = {**common, "n_steps": int_range(2, 2**20), "n_epochs": int_range(1, 1000),
+                 "gae_lambda": float_range(0.0, 1.0), "clip_range": float_range(0.0, 10.0, lo_open=True),
+                 "clip_range_vf": _Either(float_range(0.0, 10.0, lo_open=True), literals=(None,)),
+                 "normalize_advantage": _Bool(), "ent_coef": coef, "vf_coef": coef,
+                 "max_grad_norm": float_range(0.0, 1e3, lo_open=True),
+                 "target_kl": _Either(float_range(0.0, 10.0, lo_open=True), literals=(None,))}  # fmt: skip
     return {
-        "ppo": {**common, "n_steps": int_range(2, 2**20), "n_epochs": int_range(1, 1000),
-                "gae_lambda": float_range(0.0, 1.0), "clip_range": float_range(0.0, 10.0, lo_open=True),
-                "clip_range_vf": _Either(float_range(0.0, 10.0, lo_open=True), literals=(None,)),
-                "normalize_advantage": _Bool(), "ent_coef": coef, "vf_coef": coef,
-                "max_grad_norm": float_range(0.0, 1e3, lo_open=True),
-                "target_kl": _Either(float_range(0.0, 10.0, lo_open=True), literals=(None,)),
-                "policy_kwargs": _PolicyKwargs("ppo")},
+        "ppo": {**on_policy, "policy_kwargs": _PolicyKwargs("ppo")},
+        # RecurrentPPO's constructor takes PPO's arguments (sb3_contrib.ppo_recurrent.RecurrentPPO)
+        "recurrent_ppo": {**on_policy, "policy_kwargs": _PolicyKwargs("recurrent_ppo")},
         "sac": {**common, **off_policy,
                 "ent_coef": _Either(float_range(0.0, 100.0, lo_open=True), literals=("auto",), prefixes=("auto_",)),
                 "target_update_interval": int_range(1, 10**6),

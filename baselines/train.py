@@ -16,7 +16,9 @@ What a run does:
   or :class:`~sosmc_gym.envs.residual_vec.RTRobotScaledVectorEnv` through the SB3 adapter
   (:mod:`sosmc_gym.envs.sb3_vec`), with the ``n_envs`` of :data:`sosmc_gym.baselines.hyperparams.NATIVE`;
   ``--vec dummy`` (``subproc``) steps the scalar envs in SB3's ``DummyVecEnv`` (``SubprocVecEnv``) as before;
-- trains with the hyperparameters of :data:`sosmc_gym.baselines.hyperparams.HYPERPARAMS` (overrides with
+- trains ``--algo`` (SB3's PPO, SAC, TD3, or sb3-contrib's RecurrentPPO with ``MlpLstmPolicy``: an LSTM
+  whose state runs over each episode) with the hyperparameters of
+  :data:`sosmc_gym.baselines.hyperparams.HYPERPARAMS` (overrides with
   ``--set key=value``), TensorBoard logs in ``<out>/tb``, a progress bar;
 - every ``--eval-freq`` steps evaluates the deterministic policy on the benchmark metric
   (rms_r, rms_phi on the nominal plant; with ``--randomize`` also on off-nominal scenarios) and
@@ -45,6 +47,7 @@ from sosmc_gym.baselines.hyperparams import (
     ALGOS,
     DR_ENV_VARIANTS,
     N_ENVS,
+    ON_POLICY,
     RANDOMIZATION,
     TIMESTEPS,
     VEC_MODES,
@@ -226,6 +229,16 @@ def versions() -> dict[str, str | None]:
 
     v = stack_versions()
     return {k: v[k] for k in VERSION_KEYS}
+
+
+def _version(dist: str) -> str | None:
+    """The installed version of the distribution ``dist`` (package metadata), or None."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return None
 
 
 def git_commit() -> str | None:
@@ -467,7 +480,8 @@ def _device(text: str) -> str:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments shared by ``python -m sosmc_gym.baselines.train`` and ``sosmc-gym train``."""
-    p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm")
+    p.add_argument("--algo", choices=ALGOS, default="ppo",
+                   help="SB3 algorithm (recurrent_ppo: sb3-contrib's RecurrentPPO, an LSTM policy with memory)")
     p.add_argument("--residual", choices=("sosmc", "sosmc_modified", "kelly", "pd", "none"), default="sosmc",
                    help="base controller in the loop ('none': a direct agent)")
     p.add_argument("--scale", type=float_range(0.0, 1e4, lo_open=True), nargs=2, default=(10.0, 20.0),
@@ -665,6 +679,9 @@ def run(
         except SosmcError as exc:
             raise SosmcError(f"argument --set: {exc}") from None
         hp["model"][k] = v
+    _check_lstm(args.algo, hp["model"])
+    if args.algo == "recurrent_ppo":
+        check_sb3_contrib()  # refused before the run folder is claimed
     _check("--timesteps", args.timesteps, TIMESTEPS)
     for option, value in (("--eval-freq", args.eval_freq), ("--checkpoint-freq", args.checkpoint_freq)):
         _check(option, value, int_range(1, 10**10))
@@ -706,6 +723,40 @@ def _check_device(device: str) -> None:
         ok = torch.cuda.is_available() if device.startswith("cuda") else torch.backends.mps.is_available()
         if not ok:
             raise SosmcError(f"--device {device}: no such device on this machine (torch {torch.__version__})")
+
+
+#: What ``--algo recurrent_ppo`` says without sb3-contrib.
+SB3_CONTRIB_MISSING = ("--algo recurrent_ppo needs sb3-contrib (RecurrentPPO): pip install 'sb3-contrib>=2.9,<2.10' "
+                       "(or pip install 'sosmc-gym[rl]', torch==2.13.0 first)")  # fmt: skip
+
+
+def check_sb3_contrib() -> None:
+    """Refuse ``--algo recurrent_ppo`` without sb3-contrib installed (looked up, not imported: no torch start-up)."""
+    import importlib.util
+
+    if importlib.util.find_spec("sb3_contrib") is None:
+        raise SosmcError(SB3_CONTRIB_MISSING)
+
+
+def recurrent_ppo_class() -> Any:
+    """sb3-contrib's ``RecurrentPPO`` (``--algo recurrent_ppo``), imported here; a clear error without sb3-contrib."""
+    try:
+        from sb3_contrib import RecurrentPPO
+    except ImportError as exc:
+        raise SosmcError(f"{SB3_CONTRIB_MISSING} ({_first_line(exc)})") from None
+    return RecurrentPPO
+
+
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
+def _check_lstm(algo: str, model_kw: dict[str, Any]) -> None:
+    """RecurrentPPO's critic either shares the actor's LSTM or has its own (sb3-contrib asserts it at build time)."""
+    pk = model_kw.get("policy_kwargs") or {}
+    if algo == "recurrent_ppo" and pk.get("shared_lstm", False) and pk.get("enable_critic_lstm", True):
+        raise SosmcError("argument --set: policy_kwargs shared_lstm=true needs enable_critic_lstm=false (the critic "
+                         "either shares the actor's LSTM or has its own, not both)")  # fmt: skip
 
 
 def avoid_openmp_clash() -> None:
@@ -758,7 +809,10 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
         venv = VecMonitor(SubprocVecEnv(fns) if vec == "subproc" and n_envs > 1 else DummyVecEnv(fns))
         venv.seed(args.seed)
 
-    cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[args.algo]
+    if args.algo == "recurrent_ppo":  # sb3-contrib: an LSTM before the actor's MLP and another before the critic's
+        cls, policy = recurrent_ppo_class(), "MlpLstmPolicy"
+    else:
+        cls, policy = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[args.algo], "MlpPolicy"
     model_kw = dict(hp["model"])
     pk = dict(model_kw.pop("policy_kwargs", {}))
     if isinstance(pk.get("activation_fn"), str):
@@ -794,7 +848,7 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
         },
         "suite2": _suite2_record() if getattr(args, "suite2", False) else None,
         "eval_env": {"id": "RTRobot-v0", "kwargs": {}},
-        "versions": versions(),
+        "versions": versions() | ({"sb3_contrib": _version("sb3-contrib")} if args.algo == "recurrent_ppo" else {}),
         "git_commit": git_commit(),
         "command": command,
         "resumed_from": str(args.resume) if args.resume else None,
@@ -805,7 +859,7 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
         remaining = max(0, args.timesteps - int(model.num_timesteps))
         reset = False
     else:
-        model = cls("MlpPolicy", venv, seed=args.seed, device=args.device, tensorboard_log=str(out / "tb"),
+        model = cls(policy, venv, seed=args.seed, device=args.device, tensorboard_log=str(out / "tb"),
                     policy_kwargs=pk, verbose=0, **model_kw)
         remaining = args.timesteps
         reset = True
@@ -852,10 +906,10 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
 def timesteps_per_collection(algo: str, n_envs: int, model_kw: dict[str, Any]) -> int:
     """The environment steps SB3 collects between two checks of ``total_timesteps``: ``--timesteps`` rounds up to it.
 
-    PPO collects whole rollouts of ``n_envs * n_steps`` steps; SAC and TD3 ``train_freq`` vector steps
-    (``n_envs * train_freq``; an episode-based ``train_freq`` counts as 1 here).
+    PPO (and RecurrentPPO) collects whole rollouts of ``n_envs * n_steps`` steps; SAC and TD3 ``train_freq``
+    vector steps (``n_envs * train_freq``; an episode-based ``train_freq`` counts as 1 here).
     """
-    if algo == "ppo":
+    if algo in ON_POLICY:
         return int(n_envs) * int(model_kw.get("n_steps", 2048))
     freq = model_kw.get("train_freq", 1)
     return int(n_envs) * (int(freq) if isinstance(freq, int) else 1)
@@ -864,7 +918,7 @@ def timesteps_per_collection(algo: str, n_envs: int, model_kw: dict[str, Any]) -
 def collection_text(algo: str, n_envs: int, model_kw: dict[str, Any]) -> str:
     """``"rollouts of 64 envs x 50 steps"`` or ``"1 env x train_freq 1"``: the unit of
     :func:`timesteps_per_collection`."""
-    if algo == "ppo":
+    if algo in ON_POLICY:
         return f"rollouts of {n_envs} envs x n_steps {int(model_kw.get('n_steps', 2048))}"
     return f"{n_envs} envs x train_freq {model_kw.get('train_freq', 1)}"
 
