@@ -79,8 +79,11 @@ PRETRAINED_DIR = _pretrained_dir()
 #: Metadata format version written by ``sosmc_gym.baselines.train``.
 METADATA_VERSION = 1
 
-#: The algorithms an agent's metadata may name (``"algo"``).
-ALGOS = ("ppo", "sac", "td3")
+#: The algorithms an agent's metadata may name (``"algo"``): SB3's PPO, SAC, TD3 and sb3-contrib's RecurrentPPO.
+ALGOS = ("ppo", "sac", "td3", "recurrent_ppo")
+
+#: What loading a RecurrentPPO agent says without sb3-contrib.
+SB3_CONTRIB_MISSING = "loading a RecurrentPPO agent needs sb3-contrib: pip install 'sb3-contrib>=2.9,<2.10'"
 
 #: Observations a direct agent may act on (``wrappers.observation``): ``"scaled"`` (the default,
 #: :class:`~sosmc_gym.envs.wrappers.ScaledObservation`) or ``"raw"`` (the env's own, no wrapper).
@@ -115,10 +118,29 @@ def _sb3_class(algo: str) -> Any:
             "loading RL agents needs stable-baselines3: pip install torch==2.13.0 && pip install 'sosmc-gym[rl]'",
             name="stable_baselines3",
         ) from exc
+    if algo == "recurrent_ppo":
+        return _recurrent_ppo_class()
     classes = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}
     if algo not in classes:
-        raise SosmcError(f"Unknown algorithm {algo!r} in the metadata. Available: {sorted(classes)}")
+        raise SosmcError(f"Unknown algorithm {algo!r} in the metadata. Available: {list(ALGOS)}")
     return classes[algo]
+
+
+def _recurrent_ppo_class() -> Any:
+    try:
+        from sb3_contrib import RecurrentPPO
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise ModuleNotFoundError(SB3_CONTRIB_MISSING, name="sb3_contrib") from exc
+    return RecurrentPPO
+
+
+def is_recurrent_model(model: Any) -> bool:
+    """True if ``model`` is an sb3-contrib ``RecurrentPPO`` (its policy keeps an LSTM state over an episode).
+
+    sb3-contrib is not imported here: a RecurrentPPO model exists only once it has been.
+    """
+    contrib = sys.modules.get("sb3_contrib")
+    return contrib is not None and isinstance(model, contrib.RecurrentPPO)
 
 
 def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | None = None) -> gym.Env:
@@ -208,6 +230,8 @@ class LoadedAgent:
     base_alpha : float or None
         Settable; None for a direct agent.
     obs_normalization : ObsNormalization or None
+    is_recurrent : bool
+        True for a RecurrentPPO model (:func:`is_recurrent_model`): see :meth:`predict`.
     """
 
     def __init__(self, model: Any, metadata: dict[str, Any], name: str = "agent",
@@ -216,6 +240,8 @@ class LoadedAgent:
         self.metadata = metadata
         self.name = name
         self.obs_normalization = obs_normalization
+        self.is_recurrent = is_recurrent_model(model)
+        self._lstm_state: Any = None  # a recurrent model's state after the last predict(state=None)
         res = self.wrappers.get("residual")
         if res is None:
             self.base_alpha = None
@@ -244,13 +270,44 @@ class LoadedAgent:
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
         """SB3's ``predict`` on the wrapped observation (normalized by :attr:`obs_normalization`, if
-        any; one observation or a batch of rows): returns ``(action, state)``."""
+        any; one observation or a batch of rows): returns ``(action, state)``.
+
+        A recurrent model (:attr:`is_recurrent`) called with ``state=None`` carries its LSTM state itself,
+        one per row of the batch: the state after this call is the next call's, and SB3 resets the rows
+        whose ``episode_start`` is True to zeros. So the caller marks each episode's first observation (as
+        :func:`sosmc_gym.evaluate` and the batched evaluations do) and keeps the rows in one order. A caller
+        that passes ``state`` gets SB3's behaviour (the agent's own state is left as it was). A memoryless
+        model ignores ``state`` and ``episode_start``, as in SB3.
+
+        Raises
+        ------
+        SosmcError
+            A recurrent model given ``state=None`` and a batch of another number of rows than its last
+            call's while an episode runs (``episode_start`` not True on every row).
+        """
         if self.obs_normalization is not None:
             obs = self.obs_normalization(obs)
-        return self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+        if not self.is_recurrent or state is not None:
+            return self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+        n_rows = 1 if np.ndim(obs) <= 1 else int(np.shape(obs)[0])
+        start = np.zeros(n_rows, dtype=bool) if episode_start is None else \
+            np.asarray(episode_start, dtype=bool).reshape(-1)  # fmt: skip
+        if start.size != n_rows:
+            raise SosmcError(f"{self.name}: episode_start has {start.size} entries for a batch of {n_rows} rows")
+        carried = self._lstm_state
+        if carried is not None and carried[0].shape[1] != n_rows:
+            if not start.all():
+                raise SosmcError(f"{self.name}: a recurrent agent's batch changed from {carried[0].shape[1]} to "
+                                 f"{n_rows} rows while an episode runs (episode_start not True on every row): "
+                                 "its LSTM state is one per row")  # fmt: skip
+            carried = None  # every row starts: SB3 starts from zeros
+        action, self._lstm_state = self.model.predict(obs, state=carried, episode_start=start,
+                                                      deterministic=deterministic)  # fmt: skip
+        return action, self._lstm_state
 
     def copy_with(self, metadata: dict[str, Any], base_alpha: float | None = None) -> LoadedAgent:
-        """A new agent around the same (read-only) model and normalization, with ``metadata`` and ``base_alpha``."""
+        """A new agent around the same (read-only) model and normalization, with ``metadata`` and ``base_alpha``
+        (and, for a recurrent model, a carried LSTM state of its own, :meth:`predict`)."""
         return LoadedAgent(self.model, metadata, name=self.name, base_alpha=base_alpha,
                            obs_normalization=self.obs_normalization)
 
@@ -599,6 +656,22 @@ def check_sb3_zip(data: bytes, source: str | Path) -> None:
         raise SosmcError(f"{source}: corrupt zip ({type(exc).__name__}: {exc})") from exc
 
 
+#: The module of sb3-contrib's recurrent policies (a RecurrentPPO zip's ``data`` names it as its policy class's).
+RECURRENT_POLICY_MODULE = "sb3_contrib.common.recurrent.policies"
+
+
+def zip_is_recurrent(data: bytes) -> bool:
+    """True if the SB3 model zip ``data`` holds a recurrent (sb3-contrib RecurrentPPO) policy.
+
+    Read from the ``data`` entry's JSON (the policy class's ``__module__``): nothing is unpickled. Call on
+    bytes :func:`check_sb3_zip` accepted.
+    """
+    with zipfile.ZipFile(io.BytesIO(data)) as z:
+        doc = json.loads(z.read("data").decode("utf-8"))
+    policy = doc.get("policy_class")
+    return isinstance(policy, dict) and policy.get("__module__") == RECURRENT_POLICY_MODULE
+
+
 def _one_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
@@ -606,14 +679,15 @@ def _one_line(exc: BaseException) -> str:
 
 def _check_spaces(model: Any, metadata: dict[str, Any], source: str | Path) -> None:
     """The model's observation and action shapes must be the ones of its task's wrapped env."""
-    from ..envs.wrappers import N_INVARIANT_OBS, N_RESIDUAL_OBS, SCALED_OBS_NAMES
+    from ..envs.wrappers import N_HISTORY_ENTRIES, N_INVARIANT_OBS, N_RESIDUAL_OBS, SCALED_OBS_NAMES
     from ..sim.kernel import N_OBS
 
     residual = metadata["wrappers"]["residual"] is not None
     raw = not residual and metadata["wrappers"].get("observation", "scaled") == "raw"
     if residual:
         invariant = residual_observation(metadata["wrappers"]) == "invariant"
-        want_obs = (N_INVARIANT_OBS,) if invariant else (N_RESIDUAL_OBS,)
+        memory = int(metadata["wrappers"].get("history", 0)) * N_HISTORY_ENTRIES
+        want_obs = ((N_INVARIANT_OBS if invariant else N_RESIDUAL_OBS) + memory,)
     else:
         want_obs = (N_OBS,) if raw else (len(SCALED_OBS_NAMES),)
     got_obs = tuple(getattr(getattr(model, "observation_space", None), "shape", None) or ())
@@ -627,6 +701,9 @@ def _check_spaces(model: Any, metadata: dict[str, Any], source: str | Path) -> N
 def _load_model(data: bytes, metadata: dict[str, Any], source: str | Path, device: str) -> Any:
     """Unpickle a checked model zip (``data``: its bytes) as the metadata's algorithm."""
     check_sb3_zip(data, source)
+    if zip_is_recurrent(data) != (metadata["algo"] == "recurrent_ppo"):
+        what = "a recurrent (RecurrentPPO) policy" if zip_is_recurrent(data) else "a memoryless policy"
+        raise SosmcError(f"{source}: the model holds {what}, but its metadata names algo {metadata['algo']!r}")
     cls = _sb3_class(metadata["algo"])
     try:
         model = cls.load(io.BytesIO(data), device=device)
@@ -948,6 +1025,9 @@ def infer_task(model: Any, source: str | Path, env_id: str | None = None) -> tup
 def load_sb3_file(data: bytes, source: str | Path, device: str = "cpu") -> tuple[Any, str]:
     """Unpickle a checked SB3 model zip (``data``: its bytes), trying :data:`SB3_ALGOS` in turn: ``(model, algo)``.
 
+    A zip of a recurrent policy (:func:`zip_is_recurrent`) is loaded as sb3-contrib's RecurrentPPO
+    (``algo`` ``"recurrent_ppo"``; without sb3-contrib, :class:`SosmcError` saying so).
+
     .. warning:: This unpickles the file: it can run arbitrary code. Load only files you trust.
     """
     try:
@@ -956,6 +1036,16 @@ def load_sb3_file(data: bytes, source: str | Path, device: str = "cpu") -> tuple
         raise ModuleNotFoundError(f"loading {source} needs stable-baselines3 (pip install sosmc-gym[rl]): {exc}",
                                   name="stable_baselines3") from exc
     check_sb3_zip(data, source)
+    if zip_is_recurrent(data):  # PPO.load would take it too, as a PPO around a recurrent policy
+        try:
+            cls = _recurrent_ppo_class()
+        except ModuleNotFoundError:
+            raise SosmcError(f"{source} is a RecurrentPPO model: {SB3_CONTRIB_MISSING}") from None
+        try:
+            return cls.load(io.BytesIO(data), device=device), "recurrent_ppo"
+        except Exception as exc:  # SB3 raises many kinds for a file of another version
+            raise SosmcError(f"{source}: sb3-contrib could not load it as a RecurrentPPO model "
+                             f"({_one_line(exc)})") from exc  # fmt: skip
     errors = []
     for algo in SB3_ALGOS:
         cls = getattr(sb3, algo, None)

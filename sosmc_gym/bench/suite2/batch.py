@@ -246,9 +246,13 @@ def run_agent_batch(agent: Any, contexts: Sequence[Context], seeds: Sequence[int
 
         return run_agent_lockstep(make, contexts, seeds)
 
+    state: list[Any] = [None]  # a recurrent model's LSTM state of all rows, passed back each sample (SB3's way)
+
     def act(obs: np.ndarray, start: np.ndarray, k: int) -> np.ndarray:
-        # the agent's predict: its VecNormalize statistics (a plain SB3 / RL Zoo model) apply first
-        actions, _ = agent.predict(obs, episode_start=start, deterministic=True)
+        # the agent's predict: its VecNormalize statistics (a plain SB3 / RL Zoo model) apply first; every row
+        # is predicted at every sample (rollout_vector), so row i's state runs from its episode's start (k = 0,
+        # episode_start True: zeros); a memoryless model returns None and ignores it
+        actions, state[0] = agent.predict(obs, state=state[0], episode_start=start, deterministic=True)
         return actions
 
     return rollout_vector(act, contexts, seeds, env=env)
@@ -262,7 +266,10 @@ def run_agent_lockstep(
     ``make_agent(ctx)`` returns the agent of one draw (e.g. a residual agent whose base controller starts
     from ``ctx.theta_hat0``); every draw's agent must share one SB3 model (only the wrappers differ). Each
     draw runs in its own scalar env, wrapped by its agent's ``wrap_env``, reset with its seed; the rows still
-    running are stepped together and their wrapped observations go through one ``model.predict``.
+    running are stepped together and their wrapped observations go through one ``model.predict``. A recurrent
+    model (RecurrentPPO, ``agent.is_recurrent``) predicts on every row at every sample instead (a finished
+    row's last observation, its action unused), so that each row keeps its own LSTM state, carried from its
+    episode's start.
     """
     from ...envs.env import RTRobotEnv
 
@@ -277,9 +284,15 @@ def run_agent_lockstep(
     alive = np.ones(n, dtype=bool)
     out: list[dict[str, Any] | None] = [None] * n
     start = True
+    recurrent = bool(getattr(agents[0], "is_recurrent", False))
+    state = None  # a recurrent model's LSTM state of all n rows
     while alive.any():
         rows = np.flatnonzero(alive)
-        actions, _ = agents[0].predict(obs[rows], episode_start=np.full(len(rows), start), deterministic=True)
+        if recurrent:
+            every, state = agents[0].predict(obs, state=state, episode_start=np.full(n, start), deterministic=True)
+            actions = every[rows]
+        else:
+            actions, _ = agents[0].predict(obs[rows], episode_start=np.full(len(rows), start), deterministic=True)
         start = False
         for j, i in enumerate(rows):
             o, _, term, trunc, _ = envs[i].step(actions[j])
