@@ -30,7 +30,7 @@ from ...sim.context import (
 )
 
 #: Algorithms of ``sosmc_gym.baselines.train`` (kept in sync with ``sosmc_gym.baselines.hyperparams.ALGOS``).
-ALGOS = ("ppo", "sac", "td3")
+ALGOS = ("ppo", "sac", "td3", "recurrent_ppo")
 
 #: Base controllers of the residual task; ``"none"`` trains a direct agent.
 RESIDUALS = ("sosmc", "sosmc_modified", "kelly", "pd", "none")
