@@ -34,19 +34,16 @@ SUITE1_PAGE = ROOT / "docs" / "leaderboard.md"
 #: these cells by at most 2e-3: 2e-2 is a 10x margin.
 AGENT_RTOL = 2e-2
 
-#: Cells that moved by more than 2e-3 in that measurement (up to 49 % for ppo_direct on slow_electrics): the loop
-#: is marginal there and a 1e-7 change of an action grows; only "a result, not a divergence" is compared.
+#: Cells that moved by more than 2e-3 in that measurement: the loop is marginal there and a 1e-7 change of an action
+#: grows; only "a result, not a divergence" is compared.
 AGENT_UNSTABLE_CELLS: set[tuple[str, str]] = {
-    *(("RL ppo_direct", s) for s in ("slow_electrics", "payload", "noisy_sensors", "fast_circle", "randomized")),
-    *(("RL ppo_residual_sosmc", s) for s in ("slow_electrics", "figure_eight", "randomized")),
     # benchmarks/torch_reproducibility.out.txt: nominal 2.2e-3, randomized draw 5 33 %, draw 2 0.6 %
     *(("RL ppo_residual_sosmc_suite2", s) for s in ("nominal", "randomized")),
 }
 
 #: Relative tolerance of an agent's score (a geometric mean over the 10 entries, so an entry's spread enters
-#: at a tenth of its log): the measured spreads bound ppo_direct's score change by about 8.5 %, the others' by
-#: 0.1 %; the tolerances are 3x and 20x that.
-AGENT_SCORE_RTOL = {"RL ppo_direct": 0.25}
+#: at a tenth of its log), per agent where the default is not enough.
+AGENT_SCORE_RTOL: dict[str, float] = {}
 DEFAULT_AGENT_SCORE_RTOL = 2e-2
 
 

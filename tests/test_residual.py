@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
-import sosmc_gym
 from sosmc_gym import AdaptiveSOSMC, ComputedTorquePD, Kelly, PlantParams, RTRobotEnv, evaluate
 from sosmc_gym.envs.wrappers import (
     N_RESIDUAL_OBS,
@@ -171,10 +173,16 @@ def test_import_without_torch_in_path():
     import subprocess
     import sys
 
-    code = ("import sys; import sosmc_gym, sosmc_gym.envs.wrappers, sosmc_gym.policies.agents, sosmc_gym.policies.ilc; "
+    import sosmc_gym.policies.agents
+
+    manifest = json.loads((Path(sosmc_gym.policies.agents.PRETRAINED_DIR) / "MANIFEST.json").read_text())
+    n_agents = sum(1 for name in manifest["files"] if name.endswith(".zip"))
+    assert n_agents >= 1
+    code = (f"N_AGENTS = {n_agents}; "
+            "import sys; import sosmc_gym, sosmc_gym.envs.wrappers, sosmc_gym.policies.agents, sosmc_gym.policies.ilc; "
             "import gymnasium as gym; "
             "gym.make('RTRobotResidual-v0').reset(); "
-            "assert len(sosmc_gym.policies.agents.list_shipped_agents()) == 4; "  # hash checks only, nothing unpickled
+            "assert len(sosmc_gym.policies.agents.list_shipped_agents()) == N_AGENTS; "  # hash checks, no unpickling
             "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules, 'torch imported'")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert out.returncode == 0, out.stderr

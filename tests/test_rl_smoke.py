@@ -24,10 +24,9 @@ from sosmc_gym.policies.agents import LoadedAgent, list_shipped_agents, load_age
 #: Torch's CPU inference is not bit-reproducible across CPUs: benchmarks/torch_reproducibility.py
 #: (every shipped agent on every leaderboard scenario, with torch's kernels forced to each ATen
 #: capability, MKL instruction set, MKL_CBWR path and oneDNN ISA of this CPU: 15 configurations)
-#: measured the spread of the nominal rms_r at 2.4e-4 (ppo_direct), 3.0e-5 (ppo_residual_sosmc) and
-#: 8.0e-6 (ppo_residual_sosmc_dr), of rms_phi at most 1.1e-4; only MKL's kernel choice changed a
-#: digit. 5e-3 leaves a factor of 20 for CPUs and BLAS builds that could not be emulated. Other
-#: scenarios amplify the difference in closed loop (up to 50 % on slow_electrics, 32 % on payload):
+#: measured the spread of the nominal rms_r at 2.4e-4, 3.0e-5 and 8.0e-6 for the agents shipped before suite 2.0's
+#: (of rms_phi at most 1.1e-4); only MKL's kernel choice changed a digit. 5e-3 leaves a factor of 20 for CPUs and
+#: BLAS builds that could not be emulated. Other scenarios amplify the difference in closed loop (up to 50 %):
 #: no test compares those across machines.
 TORCH_CROSS_CPU_RTOL = 5e-3
 #: Agents whose nominal loop amplifies the kernels' differences more: the same benchmark measured a spread of

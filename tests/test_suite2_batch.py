@@ -99,21 +99,35 @@ def test_bad_batches_are_refused() -> None:
 
 @pytest.mark.slow
 def test_agents_batched_equal_scalar() -> None:
-    """(slow: loads torch and two agents) Residual and direct agents, one batched predict per sample."""
+    """(slow: loads torch and an agent) Residual and direct agents, one batched predict per sample."""
     pytest.importorskip("stable_baselines3")
     from sosmc_gym.bench.leaderboard.policies import cached_agent, single_thread_torch
 
     single_thread_torch()
     from sosmc_gym.bench.leaderboard import policies
+    from sosmc_gym.bench.scenarios import Scenario
 
     draws = DRAWS[:4]
-    for name, rtol in (("ppo_residual_sosmc", 1e-4), ("ppo_direct", 1e-3)):
-        agent = cached_agent(name)
-        ds = draws if name == "ppo_residual_sosmc" else [Context(), Context().replace(**{"path.direction": -1})]
-        got = batch.run_agent_batch(agent, ds, SEEDS[: len(ds)])
-        for ctx, seed, b in zip(ds, SEEDS[: len(ds)], got, strict=True):
-            spec = policies.PolicySpec(f"RL {name}", "agent", name)
-            from sosmc_gym.bench.scenarios import Scenario
+    name = "ppo_residual_sosmc_suite2"
+    agent = cached_agent(name)
+    got = batch.run_agent_batch(agent, draws, SEEDS[: len(draws)])
+    for ctx, seed, b in zip(draws, SEEDS[: len(draws)], got, strict=True):
+        spec = policies.PolicySpec(f"RL {name}", "agent", name)
+        res = evaluate(spec.build(Scenario("d", "draw", context=ctx, seed=seed)), context=ctx, seed=seed)
+        # torch's batched and one-row kernels round differently; this agent's loop amplifies a 1e-7 change of an
+        # action to about 1e-3 (benchmarks/torch_reproducibility.out.txt: 3e-3 across kernels): 10x that
+        _close(b, res, 3e-2)
+    # a direct agent (no shipped one: an untrained PPO of the direct task) through RTRobotScaledVectorEnv
+    import stable_baselines3 as sb3
 
-            res = evaluate(spec.build(Scenario("d", "draw", context=ctx, seed=seed)), context=ctx, seed=seed)
-            _close(b, res, rtol)
+    from sosmc_gym.envs.env import RTRobotEnv
+    from sosmc_gym.envs.wrappers import ScaledObservation
+    from sosmc_gym.policies.agents import LoadedAgent
+
+    model = sb3.PPO("MlpPolicy", ScaledObservation(RTRobotEnv()), seed=0, device="cpu",
+                    policy_kwargs={"net_arch": [16]})  # fmt: skip
+    direct = LoadedAgent(model, {"algo": "ppo", "task": "direct", "wrappers": {"residual": None}}, name="direct")
+    ds = [Context(), Context().replace(**{"path.direction": -1})]
+    got = batch.run_agent_batch(direct, ds, SEEDS[: len(ds)])
+    for ctx, seed, b in zip(ds, SEEDS[: len(ds)], got, strict=True):
+        _close(b, evaluate(direct, context=ctx, seed=seed), 1e-3)
