@@ -25,7 +25,7 @@ What a run does:
   keeps the best checkpoint ``<out>/best.zip`` (+ ``best.json``);
 - writes periodic checkpoints ``<out>/checkpoints/`` for ``--resume``;
 - saves ``<out>/final.zip`` and, with ``--save-to PATH``, copies the best model and its metadata
-  to ``PATH.zip``/``PATH.json`` (e.g. ``baselines/pretrained/ppo_residual_sosmc``).
+  to ``PATH.zip``/``PATH.json`` (e.g. ``baselines/pretrained/ppo_residual_sosmc_suite2``).
 """
 
 from __future__ import annotations

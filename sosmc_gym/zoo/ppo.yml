@@ -2,8 +2,8 @@
 #   python -m rl_zoo3.train --algo ppo --env RTRobotResidual-v0 --gym-packages sosmc_gym \
 #       -conf "$(python -c 'import sosmc_gym.zoo as z; print(z.hyperparams_path("ppo"))')"
 # Values from sosmc_gym.baselines.hyperparams (HYPERPARAMS, the --vec dummy path: 8 envs x 400 steps per rollout),
-# env_kwargs the table's training reward (TRAIN_ENV, TRAIN_ENV_DIRECT), n_timesteps the budgets of the shipped
-# agents (ppo_residual_sosmc: 3e6, ppo_direct: 2.5e6). The direct ids train on ScaledObservation (the project's
+# env_kwargs the table's training reward (TRAIN_ENV, TRAIN_ENV_DIRECT), n_timesteps the budgets of the agents
+# shipped before suite 2.0 (ppo_residual_sosmc: 3e6, ppo_direct: 2.5e6). The direct ids train on ScaledObservation (the project's
 # direct agents' input: 17 features); the rigid id has no tuned entry of its own and takes the direct one.
 # tests/test_zoo.py checks that these values equal the table's.
 
