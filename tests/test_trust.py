@@ -25,7 +25,7 @@ from sosmc_gym.errors import SosmcError
 from sosmc_gym.policies import agents
 from sosmc_gym.policies.ilc import ILCPolicy
 
-SHIPPED_AGENTS = ["ppo_residual_sosmc_suite2"]
+SHIPPED_AGENTS = ["ppo_residual_sosmc_suite2", "recurrent_ppo_residual_sosmc_suite2_inv"]
 REAL_DIR = agents.PRETRAINED_DIR
 
 
