@@ -32,6 +32,7 @@ TORCH_CROSS_CPU_RTOL = 5e-3
 #: Agents whose nominal loop amplifies the kernels' differences more: the same benchmark measured a spread of
 #: 3.1e-3 (rms_r) and 4.0e-3 (rms_phi) for ppo_residual_sosmc_suite2 (benchmarks/torch_reproducibility.out.txt);
 #: the tolerance keeps the factor of 20.
+#: recurrent_ppo_residual_sosmc_suite2_inv measured 2.2e-6 / 4.8e-6: the default tolerance.
 AGENT_NOMINAL_RTOL = {"ppo_residual_sosmc_suite2": 8e-2}
 
 
