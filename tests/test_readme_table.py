@@ -23,6 +23,7 @@ import pytest
 
 from sosmc_gym.bench.leaderboard import default_policies, run_leaderboard
 from sosmc_gym.bench.leaderboard.output import table_rows
+from sosmc_gym.policies.agents import list_shipped_agents
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
@@ -135,7 +136,7 @@ def test_agents_match_to_the_reproducible_digits(tables) -> None:
     (header, rows_readme), (_, rows_now) = tables
     now = {r[1]: r for r in rows_now}
     agents = [r for r in rows_readme if r[1].startswith("RL ")]
-    assert len(agents) >= 3
+    assert len(agents) == len(list_shipped_agents()) >= 1  # every shipped agent is in the table
     for row in agents:
         got = now[row[1]]
         assert row[3] == got[3], f"{row[1]}: diverged count README {row[3]} != now {got[3]}"

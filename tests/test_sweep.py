@@ -89,7 +89,7 @@ def test_spec_expands_the_cross_product_with_seeds_innermost():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"algos": ("dqn",)}, r"Unknown algo 'dqn'\. Available: \['ppo', 'sac', 'td3'\]"),
+        ({"algos": ("dqn",)}, r"Unknown algo 'dqn'\. Available: \['ppo', 'sac', 'td3', 'recurrent_ppo'\]"),
         ({"residuals": ("lqr",)}, r"Unknown residual 'lqr'\. Available"),
         ({"seeds": (1, 1)}, "seeds must be distinct"),
         ({"seeds": ()}, "at least one seed"),
