@@ -84,42 +84,6 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
             "policy_kwargs": {"net_arch": [128, 128], "log_std_init": -1.0, "activation_fn": "tanh"},
         },
     },
-    # sb3-contrib's RecurrentPPO (MlpLstmPolicy): PPO's entries and an LSTM of 64 units before the actor's MLP and
-    # another before the critic's (issue 16: an agent with memory against the memoryless PPO, at the same budget)
-    ("recurrent_ppo", "residual"): {
-        "n_envs": 8,
-        "env": TRAIN_ENV,
-        "model": {
-            "n_steps": 400,
-            "batch_size": 400,
-            "n_epochs": 10,
-            "learning_rate": 3e-4,
-            "gamma": 0.98,
-            "gae_lambda": 0.95,
-            "clip_range": 0.2,
-            "ent_coef": 0.0,
-            "max_grad_norm": 0.5,
-            "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5, "activation_fn": "tanh",
-                              **LSTM_POLICY_KWARGS},
-        },
-    },
-    ("recurrent_ppo", "direct"): {
-        "n_envs": 8,
-        "env": TRAIN_ENV_DIRECT,
-        "model": {
-            "n_steps": 400,
-            "batch_size": 400,
-            "n_epochs": 10,
-            "learning_rate": 3e-4,
-            "gamma": 0.98,
-            "gae_lambda": 0.95,
-            "clip_range": 0.2,
-            "ent_coef": 0.0,
-            "max_grad_norm": 0.5,
-            "policy_kwargs": {"net_arch": [128, 128], "log_std_init": -1.0, "activation_fn": "tanh",
-                              **LSTM_POLICY_KWARGS},
-        },
-    },
     ("sac", "residual"): {
         "n_envs": 1,
         "env": TRAIN_ENV,
@@ -185,6 +149,23 @@ HYPERPARAMS: dict[tuple[str, str], dict[str, Any]] = {
         },
     },
 }
+
+
+def _with_lstm(entry: dict[str, Any]) -> dict[str, Any]:
+    """A PPO entry for sb3-contrib's RecurrentPPO: the same settings and an LSTM (:data:`LSTM_POLICY_KWARGS`)."""
+    import copy
+
+    out = copy.deepcopy(entry)
+    out["model"]["policy_kwargs"] = {**out["model"]["policy_kwargs"], **LSTM_POLICY_KWARGS}
+    return out
+
+
+# sb3-contrib's RecurrentPPO (MlpLstmPolicy): PPO's entries and an LSTM of 64 units before the actor's MLP and
+# another before the critic's (issue 16: an agent with memory against the memoryless PPO, at the same budget)
+for _task in ("residual", "direct"):
+    HYPERPARAMS[("recurrent_ppo", _task)] = _with_lstm(HYPERPARAMS[("ppo", _task)])
+del _task
+
 
 #: The native batched path of ``sosmc-gym train`` (``--vec native``, the default): per (algorithm, task) the
 #: ``n_envs`` and model overrides that replace the table's there. PPO runs 64 rows (the batched env's step costs
