@@ -160,3 +160,15 @@ def test_wrap_for_task_builds_and_checks_the_memory():
     assert wrap_for_task(env, wrappers) is env
     with pytest.raises(SosmcError, match="history 4, but the agent acts on history 2"):
         wrap_for_task(env, {**wrappers, "history": 2})
+
+
+def test_the_registered_ids_take_the_memory():
+    import gymnasium as gym
+
+    import sosmc_gym  # noqa: F401  (registrations)
+
+    n = len(RESIDUAL_OBS_NAMES) + K * N_HISTORY_ENTRIES
+    assert gym.make("RTRobotResidual-v0", history=K).observation_space.shape == (n,)
+    assert gym.make_vec("RTRobotResidual-v0", num_envs=2, history=K).single_observation_space.shape == (n,)
+    inv = gym.make("RTRobotResidual-v0", history=K, observation="invariant")
+    assert inv.observation_space.shape == (len(INVARIANT_OBS_NAMES) + K * N_HISTORY_ENTRIES,)

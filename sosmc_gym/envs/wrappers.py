@@ -549,6 +549,7 @@ def make_residual_env(
     gamma: float | None = None,
     alpha: float | None = None,
     observation: str = "full",
+    history: int = 0,
     **env_kwargs: Any,
 ) -> ResidualAction:
     """The entry point of ``"RTRobotResidual-v0"``: an :class:`~sosmc_gym.RTRobotEnv` in a :class:`ResidualAction`.
@@ -565,6 +566,8 @@ def make_residual_env(
         Initial-estimate scale of a named base (default 1).
     observation : str
         ``"full"`` (26 features) or ``"invariant"`` (21, no clock, sigma-signed; :class:`ResidualAction`).
+    history : int
+        Samples of memory appended to the observation (:class:`ResidualAction`'s "Memory"; 0: none).
     **env_kwargs
         Arguments of :class:`~sosmc_gym.RTRobotEnv`.
     """
@@ -575,7 +578,8 @@ def make_residual_env(
         kw["gamma"] = gamma
     if alpha is not None:
         kw["alpha"] = alpha
-    return ResidualAction(RTRobotEnv(**env_kwargs), base=base, scale=scale, observation=observation, **kw)
+    return ResidualAction(RTRobotEnv(**env_kwargs), base=base, scale=scale, observation=observation, history=history,
+                          **kw)  # fmt: skip
 
 
 #: Names of the direct agent's observation (:class:`ScaledObservation`), in order (17 entries).
