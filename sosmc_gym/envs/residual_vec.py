@@ -496,18 +496,12 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
             return own
         # as ResidualAction: the memory takes in each row's last sample (its features and the action taken
         # there) unless the row starts an episode, where it is emptied
-        if rows is None:
-            if fresh:
-                self._memory[:] = 0.0
-            else:
-                push_history(self._memory, self._last, self._taken, self._hist_index)
-            self._last[:] = own
-            return np.concatenate([own, self._memory], axis=1)
-        mem = np.zeros((rows.size, self._memory.shape[1]), dtype=np.float32) if fresh else self._memory[rows]
+        sl = slice(None) if rows is None else rows
+        mem = np.zeros((own.shape[0], self._memory.shape[1]), dtype=np.float32) if fresh else self._memory[sl]
         if not fresh:
-            push_history(mem, self._last[rows], self._taken[rows], self._hist_index)
-        self._memory[rows] = mem
-        self._last[rows] = own
+            push_history(mem, self._last[sl], self._taken[sl], self._hist_index)
+        self._memory[sl] = mem
+        self._last[sl] = own
         return np.concatenate([own, mem], axis=1)
 
     def _own_features(self, obs: np.ndarray, rows: np.ndarray | None, fresh: bool, frozen: bool) -> np.ndarray:
