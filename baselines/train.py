@@ -69,6 +69,7 @@ from sosmc_gym.argtypes import (
 from sosmc_gym.errors import SosmcError
 from sosmc_gym.files import ResultDir, atomic_write, check_dir_path, claim_dir, holds_anything
 from sosmc_gym.sim.context import Context
+from sosmc_gym.sim.kernel import REWARDS
 
 
 def eval_scenarios(randomize: bool, context: Any = None) -> list[Any]:
@@ -461,6 +462,9 @@ def _clean(d: Any) -> Any:
     return d
 
 
+#: ``--reward-length-scale``: the training reward's length scale ``l`` [m] (the env refuses ``l <= 0``).
+REWARD_LENGTH_SCALE = float_range(0.0, 1.0, lo_open=True, unit="m")
+
 #: ``--device``: the torch devices SB3 takes by name.
 DEVICE_PATTERN = re.compile(r"cpu|auto|mps|cuda(:\d{1,2})?")
 
@@ -512,6 +516,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    metavar="KEY=VALUE",
                    help="override a model hyperparameter (JSON value), e.g. --set learning_rate=1e-4; "
                         "the names and ranges: sosmc_gym.baselines.hyperparams.MODEL_PARAMETERS")  # fmt: skip
+    p.add_argument("--reward", choices=REWARDS, default=None,
+                   help="the training env's tracking reward (the evaluation never uses it): log, -log(1 + e^2 / l^2), "
+                        "or quadratic, -e^2 / l^2 (default: the table's, hyperparams.TRAIN_ENV / TRAIN_ENV_DIRECT)")
+    p.add_argument("--reward-length-scale", type=REWARD_LENGTH_SCALE, default=None, metavar="L",
+                   help="the reward's length scale l [m]; with --reward log and l far below the errors, every "
+                        "halving of the error earns the same, as the benchmark's ratio scores it "
+                        "(default: the table's, 1e-4)")  # fmt: skip
     p.add_argument("--eval-freq", type=int_range(1, 10**10), default=50_000,
                    help="benchmark evaluation every N steps")
     p.add_argument("--checkpoint-freq", type=int_range(1, 10**10), default=100_000,
@@ -680,6 +691,16 @@ def run(
             raise SosmcError(f"argument --set: {exc}") from None
         hp["model"][k] = v
     _check_lstm(args.algo, hp["model"])
+    hp["env"] = dict(hp["env"])
+    reward = getattr(args, "reward", None)
+    if reward is not None:
+        if reward not in REWARDS:
+            raise SosmcError(f"argument --reward: must be one of {list(REWARDS)}, got {reward!r}")
+        hp["env"]["reward"] = reward
+    length_scale = getattr(args, "reward_length_scale", None)
+    if length_scale is not None:
+        _check("--reward-length-scale", length_scale, REWARD_LENGTH_SCALE)
+        hp["env"]["reward_length_scale"] = float(length_scale)
     if args.algo == "recurrent_ppo":
         check_sb3_contrib()  # refused before the run folder is claimed
     _check("--timesteps", args.timesteps, TIMESTEPS)

@@ -174,6 +174,10 @@ TINY_TRAIN = ["--timesteps", "64", "--n-envs", "1", "--set", "n_steps=64", "--se
         (["train", "--eval-freq", "0", *TINY_TRAIN], ["argument --eval-freq", "an integer in 1 .."]),
         (["train", "--checkpoint-freq", "0", *TINY_TRAIN], ["argument --checkpoint-freq", "an integer in 1 .."]),
         (["train", "--scale", "10", "nan", *TINY_TRAIN], ["argument --scale", "a number > 0 and <= 10000"]),
+        (["train", "--reward", "cubic", *TINY_TRAIN], ["argument --reward", "'cubic'", "'log', 'quadratic'"]),
+        (["train", "--reward-length-scale", "0", *TINY_TRAIN],
+         ["argument --reward-length-scale", "a number > 0 and <= 1 [m]", "'0'"]),
+        (["train", "--reward-length-scale", "nan", *TINY_TRAIN], ["argument --reward-length-scale", "'nan'"]),
     ],
     ids=lambda v: " ".join(v[:3]) if isinstance(v, list) and v and v[0] in COMMANDS else "",
 )

@@ -93,3 +93,25 @@ def test_the_invariant_observation_needs_a_residual_task(tmp_path, capsys):
     assert len(err) == 1
     assert "--residual none" in err[0]
     assert not (tmp_path / "r").exists()
+
+
+def test_the_training_reward_is_chosen_recorded_and_used(tmp_path):
+    """``--reward log --reward-length-scale 1e-6``: the training env (and only it) pays ``-log(1 + e^2 / l^2)``;
+    the metadata records it (so that the command reproduces the agent) and the evaluation stays the benchmark's."""
+    argv = ["--suite2", "--reward", "log", "--reward-length-scale", "1e-6", "--timesteps", "3200", "--eval-freq",
+            "3200", "--checkpoint-freq", "3200"]  # fmt: skip
+    assert bt.run(_args(tmp_path, *argv), argv) == 0
+    best = json.loads((tmp_path / "run" / "best.json").read_text())
+    table = bt.get_hyperparams("ppo", "residual", "native")["env"]
+    assert best["hyperparams"]["env"] == {**table, "reward": "log", "reward_length_scale": 1e-6}
+    assert best["train_env"]["reward"] == "log" and best["train_env"]["reward_length_scale"] == 1e-6
+    assert "--reward-length-scale 1e-6" in best["command"]
+    assert table["reward"] == "quadratic"  # the table itself is untouched
+    # the env built from the recorded settings pays the log reward at that scale
+    env = bt.native_train_env(bt.wrappers_spec("sosmc", (10.0, 20.0), 100.0), best["hyperparams"]["env"], False, 2,
+                              [{}] * 2, suite2=True)  # fmt: skip
+    env.reset(seed=[0, 1])
+    _, reward, _, _, info = env.step(np.zeros((2, 2), dtype=np.float32))
+    c = -(info["reward/tracking_r"] + info["reward/tracking_phi"])
+    np.testing.assert_allclose(reward, -np.minimum(np.log1p(c), table["reward_clip"]), rtol=1e-12)
+    assert np.all(c > 1.0)  # at l = 1 um the first sample's errors are far above the scale: the log regime
