@@ -16,6 +16,10 @@ The runs of docs/rl.md's table (1 M steps each, ``--eval-freq 100000``, seeds 0,
     sosmc-gym train --suite2 --algo ppo --residual sosmc --timesteps 1000000 --seed S --out runs/mlp_sS
     sosmc-gym train --suite2 --algo ppo --residual sosmc --history 10 --timesteps 1000000 --seed S --out runs/h10_sS
     sosmc-gym train --suite2 --algo recurrent_ppo --residual sosmc --timesteps 1000000 --seed S --out runs/lstm_sS
+
+The same script scores docs/rl.md's reward table (``--out benchmarks/reward_designs``): the invariant memoryless
+PPO on the table's quadratic reward against the log reward at l = 1 um, 3 M steps each (``--observation invariant
+[--reward log --reward-length-scale 1e-6] --timesteps 3000000``), seeds 0, 1, 2.
 """
 
 from __future__ import annotations
@@ -156,7 +160,11 @@ def table(result: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot(result: dict[str, Any], path: Path) -> None:
+#: The plot's default title (``--title``).
+TITLE = "suite 2.0: memory designs of residual PPO, runs pooled"
+
+
+def plot(result: dict[str, Any], path: Path, title: str = TITLE) -> None:
     """IQM of rho with its 95 % CI per set (grouped bars, one colour per design)."""
     import matplotlib
 
@@ -176,7 +184,7 @@ def plot(result: dict[str, Any], path: Path) -> None:
         ax.bar(x, y, w, yerr=[lo, hi], capsize=3, label=f"{name} ({len(result['designs'][name]['runs'])} seeds)")
     ax.set_xticks(np.arange(len(cols)), cols)
     ax.set_ylabel("IQM of rho (SOSMC gamma=100 = 1), 95 % CI")
-    ax.set_title("suite 2.0: memory designs of residual PPO, runs pooled")
+    ax.set_title(title)
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -193,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--design", action="append", type=_design, required=True, metavar="NAME=RUN[,RUN ...]")
     p.add_argument("--out", type=Path, required=True, help="output stem (STEM.json, .csv, .md, .png)")
     p.add_argument("--force", action="store_true", help="replace existing output files")
+    p.add_argument("--title", default=TITLE, help="the plot's title")
     args = p.parse_args(argv)
     from sosmc_gym.files import atomic_write
 
@@ -214,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write(targets[1], buf.getvalue())
     md = table(result)
     atomic_write(targets[2], md)
-    plot(result, targets[3])
+    plot(result, targets[3], args.title)
     print(md)
     print(f"wrote {', '.join(str(t) for t in targets)}")
     return 0
