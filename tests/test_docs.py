@@ -7,6 +7,7 @@
 - the README keeps the set-up command that ``.ci/run`` runs;
 - ``CITATION.cff`` is CFF 1.2.0 with the version and license of ``pyproject.toml`` and a preferred citation;
 - the griffe extension of the API reference (``docs/_griffe/rst_to_markdown.py``) rewrites reST as Markdown.
+- docs/rl.md's design tables (memory, reward) are the rows ``benchmarks/memory_designs.py`` wrote.
 
 The checks of the docs skip outside a source checkout (an sdist without ``.git`` and ``mkdocs.yml``).
 """
@@ -185,3 +186,17 @@ def test_spec_page_is_the_projects_specification() -> None:
     spec = shared.read_text()
     sections = spec[spec.index("\n## 1."):]
     assert sections in page, "docs/spec.md differs from shared/SPEC.md: copy its sections again"
+
+
+@pytest.mark.parametrize("stem", ["memory_designs", "reward_designs"])
+def test_the_design_tables_of_docs_rl_are_the_benchmark_output(stem):
+    """docs/rl.md's memory and reward tables are, row for row, what ``benchmarks/memory_designs.py`` wrote."""
+    out, page = ROOT / "benchmarks" / f"{stem}.md", ROOT / "docs" / "rl.md"
+    if not (out.is_file() and page.is_file()):
+        pytest.skip("not a source checkout")
+    table = out.read_text().split("\n\n")[0].splitlines()  # the designs table (the per-run table follows)
+    assert len(table) >= 4
+    assert all(row.startswith("| ") or row.startswith("|---") for row in table)
+    text = page.read_text()
+    missing = [row for row in table if row not in text]
+    assert not missing, f"docs/rl.md lacks rows of {out.name}: {missing}"
