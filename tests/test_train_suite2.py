@@ -104,7 +104,8 @@ def test_the_training_reward_is_chosen_recorded_and_used(tmp_path):
     best = json.loads((tmp_path / "run" / "best.json").read_text())
     table = bt.get_hyperparams("ppo", "residual", "native")["env"]
     assert best["hyperparams"]["env"] == {**table, "reward": "log", "reward_length_scale": 1e-6}
-    assert best["train_env"]["reward"] == "log" and best["train_env"]["reward_length_scale"] == 1e-6
+    assert best["train_env"]["reward"] == "log"
+    assert best["train_env"]["reward_length_scale"] == 1e-6
     assert "--reward-length-scale 1e-6" in best["command"]
     assert table["reward"] == "quadratic"  # the table itself is untouched
     # the env built from the recorded settings pays the log reward at that scale
