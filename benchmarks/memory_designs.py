@@ -17,9 +17,10 @@ The runs of docs/rl.md's table (1 M steps each, ``--eval-freq 100000``, seeds 0,
     sosmc-gym train --suite2 --algo ppo --residual sosmc --history 10 --timesteps 1000000 --seed S --out runs/h10_sS
     sosmc-gym train --suite2 --algo recurrent_ppo --residual sosmc --timesteps 1000000 --seed S --out runs/lstm_sS
 
-The same script scores docs/rl.md's reward table (``--out benchmarks/reward_designs``): the invariant memoryless
-PPO on the table's quadratic reward against the log reward at l = 1 um, 3 M steps each (``--observation invariant
-[--reward log --reward-length-scale 1e-6] --timesteps 3000000``), seeds 0, 1, 2.
+The same script scores docs/rl.md's reward table (``--out benchmarks/reward_designs``; the commands are there):
+the invariant memoryless PPO on the table's quadratic reward against the log reward at l = 1 um (``--observation
+invariant [--reward log --reward-length-scale 1e-6]``), 3 M steps (and 8 M for the log reward), and the invariant
+LSTM on both rewards at 1 M steps, seeds 0, 1, 2.
 """
 
 from __future__ import annotations
