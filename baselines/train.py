@@ -691,8 +691,7 @@ def run(
             raise SosmcError(f"argument --set: {exc}") from None
         hp["model"][k] = v
     _check_lstm(args.algo, hp["model"])
-    hp["env"] = dict(hp["env"])
-    reward = getattr(args, "reward", None)
+    reward = getattr(args, "reward", None)  # hp is get_hyperparams' deep copy: the table stays as it is
     if reward is not None:
         if reward not in REWARDS:
             raise SosmcError(f"argument --reward: must be one of {list(REWARDS)}, got {reward!r}")
