@@ -66,6 +66,7 @@ from sosmc_gym.argtypes import (
     int_range,
     nonempty_path,
 )
+from sosmc_gym.envs.wrappers import RESIDUAL_OBSERVATIONS
 from sosmc_gym.errors import SosmcError
 from sosmc_gym.files import ResultDir, atomic_write, check_dir_path, claim_dir, holds_anything
 from sosmc_gym.sim.context import Context
@@ -105,9 +106,9 @@ def resolve_trajectory(spec: Any) -> Any:
 
 def wrappers_spec(residual: str, scale: tuple[float, float], gamma: float,
                   observation: str = "full", history: int = 0) -> dict[str, Any]:
-    """The metadata ``"wrappers"`` entry of a task (``observation``: the residual observation, ``"full"`` or
-    ``"invariant"``, :class:`sosmc_gym.envs.wrappers.ResidualAction`; recorded only when not the full one;
-    ``history``: the samples of memory appended to it, recorded only when not 0)."""
+    """The metadata ``"wrappers"`` entry of a task (``observation``: the residual observation, ``"full"``,
+    ``"invariant"`` or ``"turning"``, :class:`sosmc_gym.envs.wrappers.ResidualAction`; recorded only when not the
+    full one; ``history``: the samples of memory appended to it, recorded only when not 0)."""
     if residual == "none":
         if observation != "full":
             raise SosmcError(f"--observation {observation} is a residual observation: not with --residual none")
@@ -499,9 +500,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="how the training envs are stepped: native (one batched env through the SB3 adapter, "
                         "the fastest), dummy (SB3's DummyVecEnv over scalar envs, as before) or subproc")  # fmt: skip
     p.add_argument("--randomize", action="store_true", help="domain randomization (theta, tau_e, tau_m, alpha)")
-    p.add_argument("--observation", choices=("full", "invariant"), default="full",
-                   help="the residual agent's observation: full (26 features, with the episode clock) or invariant "
-                        "(21: no clock, no absolute angle, angular channels signed by the path's sense)")
+    p.add_argument("--observation", choices=RESIDUAL_OBSERVATIONS, default="full",
+                   help="the residual agent's observation: full (26 features, with the episode clock), invariant "
+                        "(21: no clock, no absolute angle, angular channels signed by sign(phi_dot_d)) or turning "
+                        "(the same 21 signed by the reference path's turning sense, constant along a circle)")
     p.add_argument("--history", type=int_range(0, 64), default=0, metavar="K",
                    help="memory: append the last K samples' base command, sliding variables and residual actions to "
                         "the residual observation (0: none)")  # fmt: skip

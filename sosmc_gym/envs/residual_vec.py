@@ -47,7 +47,7 @@ from ..controllers.laws import (
 )
 from ..errors import SosmcError, check_positive
 from ..sim.context import Context, ContextSpace
-from ..sim.kernel import N_OBS, O_Q_DOT_D
+from ..sim.kernel import N_OBS
 from ..sim.params import G_THETA_HAT0, THETA_HAT_NOMINAL
 from .checks import check_actions, check_options, check_seed, is_fast_action, short_repr
 from .vector_env import (
@@ -62,6 +62,7 @@ from .vector_env import (
 from .wrappers import (
     DEFAULT_RESIDUAL_SCALE,
     INVARIANT_OBS_NAMES,
+    INVARIANT_OBSERVATIONS,
     N_HISTORY_ENTRIES,
     N_RESIDUAL_OBS,
     OBS_CLIP,
@@ -78,7 +79,7 @@ from .wrappers import (
     history_names,
     invariant_features,
     make_base_controller,
-    path_sense,
+    observation_sense,
     push_history,
 )
 
@@ -410,7 +411,7 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
     ) -> None:
         self.observation_kind = check_residual_observation(observation)
         self.history = check_history(history)
-        self._invariant = observation == "invariant"
+        self._invariant = observation in INVARIANT_OBSERVATIONS
         sc = np.broadcast_to(np.asarray(scale, dtype=np.float64), (2,))
         for j, v in enumerate(sc):
             check_positive(f"scale[{j}]", float(v), "N" if j == 0 else "N m")
@@ -441,7 +442,7 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
         self._memory = np.zeros((n, self.history * N_HISTORY_ENTRIES), dtype=np.float32)
         self._last = np.zeros((n, self._n_base), dtype=np.float32)  # each row's last observation without memory
         self._taken = np.zeros((n, 2))  # the actions of the step being taken, clipped to [-1, 1]
-        self._sigma = np.ones(n)  # each row's path_sense of its current observation (1 for "full")
+        self._sigma = np.ones(n)  # each row's sigma of its current observation (1 for "full")
         self._state = np.zeros((n, N_CTRL_STATE))
         self._gains = np.repeat(ctrl.gains.as_array(ctrl.gamma, ctrl.alpha, self._modified, ctrl.theta_hat0)[None],
                                 n, axis=0)  # fmt: skip
@@ -466,8 +467,8 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
 
     @property
     def sigma(self) -> np.ndarray:
-        """Each row's ``sigma`` of its current observation (:func:`~sosmc_gym.envs.wrappers.path_sense`; 1 for
-        ``"full"``) [1], shape (num_envs,) (a copy)."""
+        """Each row's ``sigma`` of its current observation (:func:`~sosmc_gym.envs.wrappers.observation_sense`; 1
+        for ``"full"``) [1], shape (num_envs,) (a copy)."""
         return self._sigma.copy()
 
     def _context_changed(self, i: int, ctx: Context) -> None:
@@ -523,7 +524,7 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
         full = np.clip(feat, -OBS_CLIP, OBS_CLIP).astype(np.float32)
         if not self._invariant:
             return full
-        sigma = path_sense(o[:, O_Q_DOT_D + 1])
+        sigma = observation_sense(self.observation_kind, o)
         self._sigma[sl] = sigma
         return invariant_features(full, sigma)
 

@@ -23,7 +23,7 @@ from gymnasium import spaces
 from ..controllers import AdaptiveSOSMC, ComputedTorquePD, Kelly, ReferenceController, make_controller
 from ..controllers.base import command_to_action
 from ..errors import SosmcError, check_positive
-from ..sim.kernel import N_OBS, O_Q_DOT_D
+from ..sim.kernel import N_OBS, O_Q_D, O_Q_DDOT_D, O_Q_DOT_D
 from ..sim.params import THETA_HAT_NOMINAL, PlantParams
 
 _O_PHI_DOT_D = O_Q_DOT_D + 1  # phi_dot_d in the RTRobot observation
@@ -69,9 +69,12 @@ RESIDUAL_OBS_NAMES = (
 N_RESIDUAL_OBS = len(RESIDUAL_OBS_NAMES)
 
 #: Residual observations selectable by name (``observation=``): ``"full"`` (the default: the 26 features of
-#: :data:`RESIDUAL_OBS_NAMES`) or ``"invariant"`` (the 21 of :data:`INVARIANT_OBS_NAMES`: no episode clock, no
-#: absolute angle, the phi-channels signed by the path's turning sense).
-RESIDUAL_OBSERVATIONS = ("full", "invariant")
+#: :data:`RESIDUAL_OBS_NAMES`), ``"invariant"`` (the 21 of :data:`INVARIANT_OBS_NAMES`: no episode clock, no
+#: absolute angle, the phi-channels signed by ``sigma = sign(phi_dot_d)``, :func:`path_sense`) or ``"turning"``
+#: (the same 21 features signed by the reference path's turning sense instead, :func:`turning_sense`).
+RESIDUAL_OBSERVATIONS = ("full", "invariant", "turning")
+#: The residual observations of the 21 invariant features (they differ in their ``sigma`` only).
+INVARIANT_OBSERVATIONS = ("invariant", "turning")
 
 # The full observation's features the invariant one keeps (in the same order), and which of them are
 # phi-channels (odd under the mirror phi -> -phi, multiplied by sigma).
@@ -112,6 +115,51 @@ def path_sense(phi_dot_d: np.ndarray | float) -> np.ndarray:
         ``sigma`` [1]; under the mirror ``phi -> -phi`` it changes sign (except where ``phi_dot_d == 0``).
     """
     return np.where(np.asarray(phi_dot_d, dtype=np.float64) < 0.0, -1.0, 1.0)
+
+
+def turning_sense(obs: np.ndarray) -> np.ndarray:
+    r"""``sigma`` of the ``"turning"`` observation: the sign of the reference path's signed curvature, ``+1`` where
+    the path turns left (counter-clockwise) or goes straight, ``-1`` where it turns right.
+
+    In polar coordinates the planar cross product of the reference's velocity and acceleration is
+
+    .. math:: \kappa = \dot r_d (r_d \ddot\phi_d + 2 \dot r_d \dot\phi_d)
+              - r_d \dot\phi_d (\ddot r_d - r_d \dot\phi_d^2)
+              = \dot x_d \ddot y_d - \dot y_d \ddot x_d,
+
+    the numerator of the path's signed curvature. It is invariant under a rotation ``phi -> phi + c`` and
+    changes sign under the mirror ``phi -> -phi``, like :func:`path_sense`; unlike that one (``sign(phi_dot_d)``,
+    which flips twice per revolution on a circle that does not enclose the robot's axis, the benchmark circle
+    among them) it is constant along any circle, wherever its centre: the policy never sees the phi-channels
+    flip on a circle. It flips only at a path's inflection points (twice per period of a figure eight).
+
+    Parameters
+    ----------
+    obs : ndarray, shape (..., 14)
+        RTRobot observations (:data:`~sosmc_gym.envs.env.OBS_NAMES`, SI units); only the reference
+        ``r_d``, ``r_dot_d``, ``phi_dot_d``, ``r_ddot_d``, ``phi_ddot_d`` are read. NaN counts as 0.
+
+    Returns
+    -------
+    ndarray of float64, shape ``obs.shape[:-1]``
+        ``sigma`` [1], ``+1`` where ``kappa >= 0`` (0 and NaN included), else ``-1``.
+    """
+    o = np.asarray(obs, dtype=np.float64)
+    r, r_dot, phi_dot = o[..., O_Q_D], o[..., O_Q_DOT_D], o[..., O_Q_DOT_D + 1]
+    r_ddot, phi_ddot = o[..., O_Q_DDOT_D], o[..., O_Q_DDOT_D + 1]
+    kappa = r_dot * (r * phi_ddot + 2.0 * r_dot * phi_dot) - r * phi_dot * (r_ddot - r * phi_dot * phi_dot)
+    return np.where(kappa < 0.0, -1.0, 1.0)
+
+
+def observation_sense(observation: str, obs: np.ndarray) -> np.ndarray:
+    """``sigma`` of an invariant residual observation kind (:data:`INVARIANT_OBSERVATIONS`) for RTRobot
+    observations ``obs`` (shape ``(..., 14)``): :func:`path_sense` for ``"invariant"``, :func:`turning_sense`
+    for ``"turning"``; shape ``obs.shape[:-1]``."""
+    if observation == "invariant":
+        return path_sense(np.asarray(obs, dtype=np.float64)[..., _O_PHI_DOT_D])
+    if observation == "turning":
+        return turning_sense(obs)
+    raise SosmcError(f"observation {observation!r} has no sigma. Available: {list(INVARIANT_OBSERVATIONS)}")
 
 
 #: The channels of the residual observation a memory (``history=K``) keeps per past sample: the base command
@@ -319,7 +367,7 @@ class ResidualAction(gym.Wrapper):
         self._rt = _rtrobot(env)
         self.observation_kind = check_residual_observation(observation)
         self.history = check_history(history)
-        self._invariant = observation == "invariant"
+        self._invariant = observation in INVARIANT_OBSERVATIONS
         sc = np.broadcast_to(np.asarray(scale, dtype=np.float64), (2,))
         for j, v in enumerate(sc):
             check_positive(f"scale[{j}]", float(v), "N" if j == 0 else "N m")
@@ -375,7 +423,7 @@ class ResidualAction(gym.Wrapper):
         full = np.clip(feat, -OBS_CLIP, OBS_CLIP).astype(np.float32)
         if not self._invariant:
             return full
-        self._sigma = float(path_sense(np.asarray(obs, dtype=np.float64)[_O_PHI_DOT_D]))
+        self._sigma = float(observation_sense(self.observation_kind, obs))
         return invariant_features(full, self._sigma)
 
     @property

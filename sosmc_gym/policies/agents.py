@@ -90,9 +90,10 @@ SB3_CONTRIB_MISSING = "loading a RecurrentPPO agent needs sb3-contrib: pip insta
 OBSERVATION_KINDS = ("scaled", "raw")
 
 #: Observations a residual agent may act on (``wrappers.observation``): ``"full"`` (the default, 26 features)
-#: or ``"invariant"`` (21, no episode clock; :class:`~sosmc_gym.envs.wrappers.ResidualAction`'s ``observation``).
-#: The same names as :data:`sosmc_gym.envs.wrappers.RESIDUAL_OBSERVATIONS` (``tests/test_invariant_obs.py``).
-RESIDUAL_OBSERVATION_KINDS = ("full", "invariant")
+#: ``"invariant"`` or ``"turning"`` (21, no episode clock; :class:`~sosmc_gym.envs.wrappers.ResidualAction`'s
+#: ``observation``). The same names as :data:`sosmc_gym.envs.wrappers.RESIDUAL_OBSERVATIONS`
+#: (``tests/test_invariant_obs.py``).
+RESIDUAL_OBSERVATION_KINDS = ("full", "invariant", "turning")
 
 #: Keys every agent metadata file must have.
 REQUIRED_METADATA_KEYS = ("algo", "wrappers")
@@ -152,7 +153,7 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
         An RTRobot environment (possibly wrapped already).
     wrappers : dict
         ``{"residual": {"base": name, "base_kwargs": {...}, "scale": [N, N m]}}`` for a residual
-        agent (with ``"observation": "invariant"`` beside ``"residual"``: the invariant residual
+        agent (with ``"observation": "invariant"`` or ``"turning"`` beside ``"residual"``: the invariant residual
         observation, :class:`ResidualAction`'s ``observation``; absent: ``"full"``; and ``"history": K``:
         the memory of the last K samples appended, :class:`ResidualAction`'s ``history``; absent: 0), or
         ``{"residual": None}`` for a direct agent (then :class:`ScaledObservation`);
@@ -197,8 +198,8 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
 
 
 def residual_observation(wrappers: dict[str, Any]) -> str | None:
-    """The residual observation of a metadata ``"wrappers"`` entry: ``"full"`` (absent) or ``"invariant"``;
-    None for a direct agent."""
+    """The residual observation of a metadata ``"wrappers"`` entry: ``"full"`` (absent), ``"invariant"`` or
+    ``"turning"``; None for a direct agent."""
     if wrappers.get("residual") is None:
         return None
     return str(wrappers.get("observation", "full"))
@@ -679,13 +680,19 @@ def _one_line(exc: BaseException) -> str:
 
 def _check_spaces(model: Any, metadata: dict[str, Any], source: str | Path) -> None:
     """The model's observation and action shapes must be the ones of its task's wrapped env."""
-    from ..envs.wrappers import N_HISTORY_ENTRIES, N_INVARIANT_OBS, N_RESIDUAL_OBS, SCALED_OBS_NAMES
+    from ..envs.wrappers import (
+        INVARIANT_OBSERVATIONS,
+        N_HISTORY_ENTRIES,
+        N_INVARIANT_OBS,
+        N_RESIDUAL_OBS,
+        SCALED_OBS_NAMES,
+    )
     from ..sim.kernel import N_OBS
 
     residual = metadata["wrappers"]["residual"] is not None
     raw = not residual and metadata["wrappers"].get("observation", "scaled") == "raw"
     if residual:
-        invariant = residual_observation(metadata["wrappers"]) == "invariant"
+        invariant = residual_observation(metadata["wrappers"]) in INVARIANT_OBSERVATIONS
         memory = int(metadata["wrappers"].get("history", 0)) * N_HISTORY_ENTRIES
         want_obs = ((N_INVARIANT_OBS if invariant else N_RESIDUAL_OBS) + memory,)
     else:
