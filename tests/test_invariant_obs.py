@@ -1,9 +1,11 @@
-"""The invariant residual observation (issue 16): no episode clock, no absolute angle, sigma-signed phi-channels.
+"""The invariant residual observations (issue 16): no episode clock, no absolute angle, sigma-signed phi-channels.
 
 The robot, the reference laws and their adaptation are invariant to a rotation ``phi -> phi + c`` and
-equivariant under the mirror ``phi -> -phi``; these tests check that the invariant observation and its
-sigma-signed action turn both into the same episode for a policy, that the batched env equals the scalar
-wrapper bit for bit, and that the agent loader builds, evaluates and infers the invariant task.
+equivariant under the mirror ``phi -> -phi``; these tests check that both invariant observations
+(``"invariant"``: ``sigma = sign(phi_dot_d)``; ``"turning"``: the sign of the path's curvature) and their
+sigma-signed action turn both into the same episode for a policy, that the turning sense is the sign of the
+Cartesian curvature, that the batched env equals the scalar wrapper bit for bit, and that the agent loader
+builds, evaluates and infers the invariant task.
 """
 
 from __future__ import annotations
@@ -21,12 +23,14 @@ from sosmc_gym.envs.residual_vec import RTRobotResidualVectorEnv
 from sosmc_gym.envs.wrappers import (
     INVARIANT_OBS_INDEX,
     INVARIANT_OBS_NAMES,
+    INVARIANT_OBSERVATIONS,
     N_INVARIANT_OBS,
     RESIDUAL_OBS_NAMES,
     RESIDUAL_OBSERVATIONS,
     ResidualAction,
     make_residual_env,
     path_sense,
+    turning_sense,
 )
 from sosmc_gym.errors import SosmcError
 from sosmc_gym.policies import agents
@@ -41,6 +45,8 @@ ROT90 = Context().replace(**{"path.x_c": 0.0, "path.y_c": 0.5, "path.phase": mat
 #: is a rotation.
 AXIS = Context().replace(**{"path.x_c": 0.0, "path.y_c": 0.0, "path.radius": 0.5})
 AXIS90 = AXIS.replace(**{"path.phase": math.pi / 2})
+#: The figure eight: its curvature changes sign twice per period.
+EIGHT = Context().replace(**{"path.kind": "figure_eight"})
 
 _RNG = np.random.default_rng(16)
 #: A fixed deterministic policy of the invariant observation: a small linear map plus a constant.
@@ -94,6 +100,50 @@ def test_path_sense():
                                   [-1, -1, 1, 1, 1, 1, 1])  # fmt: skip
 
 
+def _reference_obs(path, t: np.ndarray) -> np.ndarray:
+    """RTRobot observations (len(t), 14) holding ``path``'s polar reference at ``t`` (the plant's entries 0)."""
+    q, q_dot, q_ddot = path.polar(t)
+    obs = np.zeros((len(t), 14))
+    obs[:, 4:6], obs[:, 6:8], obs[:, 8:10] = q.T, q_dot.T, q_ddot.T
+    return obs
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_turning_sense_is_the_sign_of_the_cartesian_curvature(seed):
+    """turning_sense works in polar coordinates; the check computes x_dot y_ddot - y_dot x_ddot in Cartesian ones."""
+    from sosmc_gym.sim.trajectories import Lissajous
+
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 4.0, 4001)
+    for _ in range(5):  # Lissajous curves with inflections, off the axis, both senses of motion
+        w = 2 * math.pi / rng.uniform(1.0, 3.0)
+        path = Lissajous(rng.uniform(0.3, 0.7), rng.uniform(-0.2, 0.2), rng.uniform(0.05, 0.2), rng.uniform(0.05, 0.2),
+                         w * rng.choice([1, 2, -2]), w * rng.choice([1, -1, 3]), rng.uniform(0, 6), rng.uniform(0, 6),
+                         2 * math.pi / w)  # fmt: skip
+        _, (xd, yd), (xdd, ydd) = path.cartesian(t)
+        cross = xd * ydd - yd * xdd
+        clear = np.abs(cross) > 1e-9 * np.max(np.abs(cross))  # away from the inflection points
+        sigma = turning_sense(_reference_obs(path, t))
+        np.testing.assert_array_equal(sigma[clear], np.where(cross < 0, -1.0, 1.0)[clear])
+    assert turning_sense(np.zeros(14)) == 1.0  # at rest: +1, as path_sense at phi_dot_d = 0
+    assert turning_sense(np.full(14, np.nan)) == 1.0
+
+
+def test_the_turning_sense_is_constant_along_any_circle():
+    """Wherever its centre (the axis inside or outside it), a circle turns one way; sign(phi_dot_d) does not."""
+    from sosmc_gym.sim.trajectories import Circle
+
+    t = np.linspace(0.0, 2.0, 801)
+    for centre, radius in (((0.5, 0.0), 0.25), ((0.0, 0.0), 0.5), ((0.1, 0.05), 0.3), ((0.45, -0.05), 0.18)):
+        path = Circle(centre, radius)
+        obs = _reference_obs(path, t)
+        np.testing.assert_array_equal(turning_sense(obs), 1.0)
+        obs[:, [5, 7, 9]] *= -1  # the mirror image phi -> -phi: the clockwise circle
+        np.testing.assert_array_equal(turning_sense(obs), -1.0)
+    flips = np.diff(path_sense(_reference_obs(Circle(), t)[:, 7])) != 0
+    assert flips.sum() == 2  # the benchmark circle seen by sign(phi_dot_d): two flips per revolution
+
+
 @pytest.mark.parametrize("base", ["sosmc", "kelly", "pd"])
 def test_invariant_features_are_the_full_ones_selected_and_signed(base):
     """With zero residual both observations see the same episode; each invariant entry is +-1 times a full one."""
@@ -109,6 +159,21 @@ def test_invariant_features_are_the_full_ones_selected_and_signed(base):
     np.testing.assert_array_equal(inv, full[:, list(INVARIANT_OBS_INDEX)] * sign.astype(np.float32))
 
 
+def test_the_turning_features_are_the_invariant_ones_with_the_turning_sense():
+    """On a circle the turning observation is the full one selected, its phi-channels never flipped; on the
+    figure eight sigma flips with the curvature."""
+    full, _, _, info_f = episode(CCW, "full", None)
+    turn, sig, res, info_t = episode(CCW, "turning", None)
+    assert info_f["rms_r"] == info_t["rms_r"]
+    assert (res == 0).all()
+    np.testing.assert_array_equal(sig, 1.0)
+    np.testing.assert_array_equal(turn, full[:, list(INVARIANT_OBS_INDEX)])
+    _, sig_cw, _, _ = episode(CW, "turning", None)
+    np.testing.assert_array_equal(sig_cw, -1.0)
+    _, sig8, _, _ = episode(EIGHT, "turning", None)
+    assert set(sig8.tolist()) == {-1.0, 1.0}
+
+
 def test_bad_observation_names_are_refused():
     for bad in ("scaled", "Invariant", None, 3):
         with pytest.raises(SosmcError, match="Unknown residual observation"):
@@ -120,9 +185,10 @@ def test_bad_observation_names_are_refused():
 # -- the symmetries ----------------------------------------------------------------------------
 
 
-def test_a_quarter_turn_rotation_is_the_same_episode():
-    ref, sig0, res0, info0 = episode(CCW)
-    rot, sig1, res1, info1 = episode(ROT90)
+@pytest.mark.parametrize("kind", INVARIANT_OBSERVATIONS)
+def test_a_quarter_turn_rotation_is_the_same_episode(kind):
+    ref, sig0, res0, info0 = episode(CCW, kind)
+    rot, sig1, res1, info1 = episode(ROT90, kind)
     np.testing.assert_allclose(rot, ref, rtol=1e-6, atol=1e-6)
     np.testing.assert_array_equal(sig1, sig0)
     np.testing.assert_allclose(res1, res0, rtol=1e-6, atol=1e-9)
@@ -146,10 +212,11 @@ def test_a_circle_around_the_axis_started_a_quarter_turn_later_is_the_same_episo
         assert info1[key] == pytest.approx(info0[key], rel=1e-6)
 
 
+@pytest.mark.parametrize("kind", INVARIANT_OBSERVATIONS)
 @pytest.mark.parametrize("base", ["sosmc", "sosmc_modified", "kelly", "pd"])
-def test_the_clockwise_circle_is_the_mirrored_episode(base):
-    ref, sig0, res0, info0 = episode(CCW, base=base)
-    cw, sig1, res1, info1 = episode(CW, base=base)
+def test_the_clockwise_circle_is_the_mirrored_episode(base, kind):
+    ref, sig0, res0, info0 = episode(CCW, kind, base=base)
+    cw, sig1, res1, info1 = episode(CW, kind, base=base)
     np.testing.assert_allclose(cw, ref, rtol=1e-6, atol=1e-6)  # measured: equal bit for bit
     np.testing.assert_array_equal(sig1, -sig0)
     np.testing.assert_allclose(res1, res0 * [1.0, -1.0], rtol=1e-6, atol=1e-9)  # the torque residual mirrored
@@ -172,13 +239,16 @@ MIXED = [
 ]
 
 
-@pytest.mark.parametrize(("mode", "base"), [("SameStep", "sosmc"), ("NextStep", "sosmc"), ("SameStep", "kelly")])
-def test_batched_equals_scalar_bit_for_bit(mode, base):
+@pytest.mark.parametrize(("mode", "base", "kind"), [
+    ("SameStep", "sosmc", "invariant"), ("NextStep", "sosmc", "invariant"), ("SameStep", "kelly", "invariant"),
+    ("SameStep", "sosmc", "turning"), ("NextStep", "kelly", "turning"),
+])  # fmt: skip
+def test_batched_equals_scalar_bit_for_bit(mode, base, kind):
     n = len(MIXED)
-    venv = RTRobotResidualVectorEnv(n, base=base, observation="invariant", context=MIXED, autoreset_mode=mode)
+    venv = RTRobotResidualVectorEnv(n, base=base, observation=kind, context=MIXED, autoreset_mode=mode)
     assert venv.single_observation_space.shape == (21,)
     assert venv.obs_names == INVARIANT_OBS_NAMES
-    scalars = [ResidualAction(RTRobotEnv(context=c), base=base, observation="invariant", theta_hat0=c.theta_hat0)
+    scalars = [ResidualAction(RTRobotEnv(context=c), base=base, observation=kind, theta_hat0=c.theta_hat0)
                for c in MIXED]  # fmt: skip
     obs, info = venv.reset(seed=3)
     for i, e in enumerate(scalars):
@@ -241,28 +311,31 @@ def test_metadata_observation_kinds_are_checked():
     assert agents.residual_observation(ok["wrappers"]) == "invariant"
     assert agents.residual_observation(_meta(residual=RES)["wrappers"]) == "full"
     assert agents.residual_observation(_meta(residual=None)["wrappers"]) is None
-    with pytest.raises(SosmcError, match=r"of a residual agent must be one of \['full', 'invariant'\]"):
+    turning = agents.parse_metadata(json.dumps(_meta(residual=RES, observation="turning")), "m.json")
+    assert agents.residual_observation(turning["wrappers"]) == "turning"
+    with pytest.raises(SosmcError, match=r"of a residual agent must be one of \['full', 'invariant', 'turning'\]"):
         agents.parse_metadata(json.dumps(_meta(residual=RES, observation="scaled")), "m.json")
     with pytest.raises(SosmcError, match=r"of a direct agent must be one of \['scaled', 'raw'\]"):
         agents.parse_metadata(json.dumps(_meta(residual=None, observation="invariant")), "m.json")
 
 
-def test_wrap_for_task_and_the_batched_env_use_the_invariant_observation():
+@pytest.mark.parametrize("kind", INVARIANT_OBSERVATIONS)
+def test_wrap_for_task_and_the_batched_env_use_the_invariant_observation(kind):
     from sosmc_gym.bench.suite2.batch import agent_vector_env
 
-    wrappers = {"residual": RES, "observation": "invariant"}
+    wrappers = {"residual": RES, "observation": kind}
     env = agents.wrap_for_task(RTRobotEnv(), wrappers)
     assert isinstance(env, ResidualAction)
-    assert env.observation_kind == "invariant"
+    assert env.observation_kind == kind
     assert env.observation_space.shape == (21,)
     assert agents.wrap_for_task(env, wrappers) is env  # already wrapped the right way
-    with pytest.raises(SosmcError, match="'full' observation, but the agent acts on the 'invariant' one"):
+    with pytest.raises(SosmcError, match=f"'full' observation, but the agent acts on the '{kind}' one"):
         agents.wrap_for_task(make_residual_env(), wrappers)
     full = agents.wrap_for_task(RTRobotEnv(), {"residual": RES})
     assert full.observation_kind == "full"
     fake = SimpleNamespace(metadata=_meta(**wrappers))
     venv = agent_vector_env(fake, [Context(), CW])
-    assert venv.observation_kind == "invariant"
+    assert venv.observation_kind == kind
     assert venv.single_observation_space.shape == (21,)
     assert agent_vector_env(SimpleNamespace(metadata=_meta(residual=RES)), [Context()]).observation_kind == "full"
 

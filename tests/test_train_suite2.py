@@ -76,12 +76,14 @@ def test_suite2_refuses_other_task_sources(tmp_path, capsys, extra):
     assert not (tmp_path / "r").exists()
 
 
-def test_the_invariant_observation_is_trained_recorded_and_loaded(tmp_path):
-    args = _args(tmp_path, "--suite2", "--observation", "invariant", "--timesteps", "3200", "--eval-freq", "3200",
+@pytest.mark.parametrize("kind", ["invariant", "turning"])
+def test_the_invariant_observation_is_trained_recorded_and_loaded(tmp_path, kind):
+    args = _args(tmp_path, "--suite2", "--observation", kind, "--timesteps", "3200", "--eval-freq", "3200",
                  "--checkpoint-freq", "3200")  # fmt: skip
-    assert bt.run(args, ["--suite2", "--observation", "invariant"]) == 0
+    assert bt.run(args, ["--suite2", "--observation", kind]) == 0
     best = json.loads((tmp_path / "run" / "best.json").read_text())
-    assert best["wrappers"]["observation"] == "invariant"
+    assert best["wrappers"]["observation"] == kind
+    assert f"--observation {kind}" in best["command"]
     agent = load_agent(tmp_path / "run" / "best.zip")
     assert agent.model.observation_space.shape == (21,)
     assert agent.wrap_env(RTRobotEnv()).observation_space.shape == (21,)
