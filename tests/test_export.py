@@ -235,10 +235,10 @@ def test_sweep_exports_a_trial_model(tmp_path):
     from sosmc_gym.bench.sweep.trial import TRIAL_LABEL, evaluate_on_context, export_trial_episode
     from sosmc_gym.policies.agents import PRETRAINED_DIR
 
-    model = PRETRAINED_DIR / "ppo_residual_sosmc_suite2.zip"
+    model = PRETRAINED_DIR / "ppo_residual_sosmc_suite2_turning.zip"
     ctx = Context(n_revolutions=1.0)
     ep = load_episode(export_trial_episode(model, tmp_path / "trial.mat", ctx))
     scored = evaluate_on_context(PolicySpec(TRIAL_LABEL, "agent", str(model)), ctx)
     assert ep.summary["rms_r"] == scored["rms_r_context"]
-    assert ep.controller["agent"] == "ppo_residual_sosmc_suite2"
+    assert ep.controller["agent"] == "ppo_residual_sosmc_suite2_turning"
     assert Context.from_dict(ep.context) == ctx

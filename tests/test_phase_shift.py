@@ -5,8 +5,9 @@ another point: a policy that learned a feedforward of the clock (the nominal-tra
 its rms_r grows 7x there) breaks, a feedback policy does not. SOSMC gamma = 100 alone moves by 75 % in rms_r
 (the start transient differs), so the bound below says the agent compensates what its base controller does not.
 The agents' numbers pass through torch inference: the bound (25 %) sits far from the measured changes
-(``ppo_residual_sosmc_suite2``: +7 % rms_r, -11 % rms_phi) and from torch's cross-CPU spread (about 3e-3 relative,
-benchmarks/torch_reproducibility.out.txt).
+(``ppo_residual_sosmc_suite2_turning``: +9 % rms_r, -9 % rms_phi; ``recurrent_ppo_residual_sosmc_suite2_inv``:
+-12 % / +9 %; benchmarks/phase_shift.out.txt) and from torch's cross-CPU spread of their nominal RMS (at most
+1.3e-5 relative, benchmarks/torch_reproducibility.out.txt).
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ def _train_only_agents() -> list[str]:
 
 
 def test_some_shipped_agent_is_trained_on_train_only():
-    assert "ppo_residual_sosmc_suite2" in _train_only_agents()
+    assert "ppo_residual_sosmc_suite2_turning" in _train_only_agents()
 
 
 @pytest.mark.parametrize("name", _train_only_agents())

@@ -61,7 +61,8 @@ def test_plot_cli_draws_a_trained_agent(zoo_model, tmp_path, capsys):
     assert "agent RTRobotResidual-v0 (residual" in text
     assert f"wrote {out}" in text
     shipped = tmp_path / "shipped.png"
-    assert main(["plot", "--policy", "ppo_residual_sosmc_suite2", "--out", str(shipped), "--revolutions", "1"]) == 0
+    argv = ["plot", "--policy", "ppo_residual_sosmc_suite2_turning", "--out", str(shipped), "--revolutions", "1"]
+    assert main(argv) == 0
     assert shipped.is_file()
 
 
@@ -92,5 +93,5 @@ def test_missing_or_bad_model_exits_2_with_one_line(command, tmp_path, capsys):
     assert main([command, "--policy", "no_such_agent", "--out", out]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
-    assert "ppo_residual_sosmc_suite2" in err[0]
+    assert "ppo_residual_sosmc_suite2_turning" in err[0]
     assert not os.path.exists(out)

@@ -38,8 +38,8 @@ AGENT_RTOL = 2e-2
 #: Cells that moved by more than 2e-3 in that measurement: the loop is marginal there and a 1e-7 change of an action
 #: grows; only "a result, not a divergence" is compared.
 AGENT_UNSTABLE_CELLS: set[tuple[str, str]] = {
-    # benchmarks/torch_reproducibility.out.txt: nominal 2.2e-3, randomized draw 5 33 %, draw 2 0.6 %
-    *(("RL ppo_residual_sosmc_suite2", s) for s in ("nominal", "randomized")),
+    # benchmarks/torch_reproducibility.out.txt: slow_electrics 1.4e-2, figure_eight 2.7e-2, randomized draw 2 2.1e-3
+    *(("RL ppo_residual_sosmc_suite2_turning", s) for s in ("slow_electrics", "figure_eight", "randomized")),
 }
 
 #: Relative tolerance of an agent's score (a geometric mean over the 10 entries, so an entry's spread enters

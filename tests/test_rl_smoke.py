@@ -29,11 +29,11 @@ from sosmc_gym.policies.agents import LoadedAgent, list_shipped_agents, load_age
 #: BLAS builds that could not be emulated. Other scenarios amplify the difference in closed loop (up to 50 %):
 #: no test compares those across machines.
 TORCH_CROSS_CPU_RTOL = 5e-3
-#: Agents whose nominal loop amplifies the kernels' differences more: the same benchmark measured a spread of
-#: 3.1e-3 (rms_r) and 4.0e-3 (rms_phi) for ppo_residual_sosmc_suite2 (benchmarks/torch_reproducibility.out.txt);
-#: the tolerance keeps the factor of 20.
-#: recurrent_ppo_residual_sosmc_suite2_inv measured 2.2e-6 / 4.8e-6: the default tolerance.
-AGENT_NOMINAL_RTOL = {"ppo_residual_sosmc_suite2": 8e-2}
+#: Agents whose nominal loop amplifies the kernels' differences more (a tolerance that keeps the factor of 20 over
+#: the measured spread); none now. benchmarks/torch_reproducibility.out.txt measured the nominal spread of
+#: ppo_residual_sosmc_suite2_turning at 1.3e-5 (rms_r) / 4.6e-6 (rms_phi) and of
+#: recurrent_ppo_residual_sosmc_suite2_inv at 2.2e-6 / 2.4e-6: the default tolerance for both.
+AGENT_NOMINAL_RTOL: dict[str, float] = {}
 
 
 def nominal_rtol(name: str) -> float:

@@ -108,15 +108,16 @@ def test_agents_batched_equal_scalar() -> None:
     from sosmc_gym.bench.scenarios import Scenario
 
     draws = DRAWS[:4]
-    name = "ppo_residual_sosmc_suite2"
+    name = "ppo_residual_sosmc_suite2_turning"
     agent = cached_agent(name)
     got = batch.run_agent_batch(agent, draws, SEEDS[: len(draws)])
     for ctx, seed, b in zip(draws, SEEDS[: len(draws)], got, strict=True):
         spec = policies.PolicySpec(f"RL {name}", "agent", name)
         res = evaluate(spec.build(Scenario("d", "draw", context=ctx, seed=seed)), context=ctx, seed=seed)
-        # torch's batched and one-row kernels round differently; this agent's loop amplifies a 1e-7 change of an
-        # action to about 1e-3 (benchmarks/torch_reproducibility.out.txt: 3e-3 across kernels): 10x that
-        _close(b, res, 3e-2)
+        # torch's batched and one-row kernels round differently and the closed loop amplifies a 1e-7 change of an
+        # action: measured up to 1.3e-4 on these draws, 2.7e-2 across kernels on suite 1.0's figure eight
+        # (benchmarks/torch_reproducibility.out.txt); 1e-2 is 75x the former
+        _close(b, res, 1e-2)
     # a direct agent (no shipped one: an untrained PPO of the direct task) through RTRobotScaledVectorEnv
     import stable_baselines3 as sb3
 

@@ -25,7 +25,7 @@ from sosmc_gym.errors import SosmcError
 from sosmc_gym.policies import agents
 from sosmc_gym.policies.ilc import ILCPolicy
 
-SHIPPED_AGENTS = ["ppo_residual_sosmc_suite2", "recurrent_ppo_residual_sosmc_suite2_inv"]
+SHIPPED_AGENTS = ["ppo_residual_sosmc_suite2_turning", "recurrent_ppo_residual_sosmc_suite2_inv"]
 REAL_DIR = agents.PRETRAINED_DIR
 
 
@@ -100,10 +100,11 @@ def test_write_and_check_manifest(tmp_path, capsys):
     assert json.loads((d / agents.MANIFEST_NAME).read_text())["files"] == agents.read_manifest(REAL_DIR)
     assert agents.main(["--check-manifest", "--folder", str(d)]) == 0
     (d / "new.npz").write_bytes(b"x")
-    (d / "ppo_residual_sosmc_suite2.json").write_text("{}")
+    (d / "ppo_residual_sosmc_suite2_turning.json").write_text("{}")
     problems = agents.check_manifest(d)
     assert any(p.startswith("new.npz: not listed") for p in problems)
-    assert any("ppo_residual_sosmc_suite2.json" in p and "differs from the MANIFEST.json entry" in p for p in problems)
+    name = "ppo_residual_sosmc_suite2_turning.json"
+    assert any(name in p and "differs from the MANIFEST.json entry" in p for p in problems)
     assert agents.main(["--check-manifest", "--folder", str(d)]) == 1
     assert "difference" in capsys.readouterr().out
 
@@ -162,7 +163,7 @@ def test_planted_unlisted_agent_is_never_loaded(shipped_copy, marker):
     assert not marker.exists()
 
 
-@pytest.mark.parametrize("which", ["ppo_residual_sosmc_suite2.zip", "ppo_residual_sosmc_suite2.json"])
+@pytest.mark.parametrize("which", ["ppo_residual_sosmc_suite2_turning.zip", "ppo_residual_sosmc_suite2_turning.json"])
 def test_tampered_listed_file_is_refused(shipped_copy, marker, which):
     pytest.importorskip("stable_baselines3")
     if which.endswith(".zip"):
@@ -171,14 +172,14 @@ def test_tampered_listed_file_is_refused(shipped_copy, marker, which):
         write_metadata(shipped_copy / which)
     assert [p.stem for p in agents.list_shipped_agents()] == SHIPPED_AGENTS[1:]
     (name, why), = agents.shipped_agent_problems()
-    assert name == "ppo_residual_sosmc_suite2"
+    assert name == "ppo_residual_sosmc_suite2_turning"
     assert f"{which}: its SHA-256" in why
     assert "refusing to load a modified shipped file" in why
     with pytest.raises(SosmcError, match="refusing to load a modified shipped file"):
-        agents.load_agent("ppo_residual_sosmc_suite2")
+        agents.load_agent("ppo_residual_sosmc_suite2_turning")
     specs, skipped = lbp.shipped_agent_specs()
-    assert "RL ppo_residual_sosmc_suite2" not in [s.label for s in specs]
-    assert {"label": "RL ppo_residual_sosmc_suite2", "reason": why} in skipped
+    assert "RL ppo_residual_sosmc_suite2_turning" not in [s.label for s in specs]
+    assert {"label": "RL ppo_residual_sosmc_suite2_turning", "reason": why} in skipped
     assert not marker.exists()
 
 
@@ -186,9 +187,9 @@ def test_every_process_checks_the_manifest_when_it_builds_a_shipped_agent(shippe
     """A spec names the shipped agent; a worker that builds it after the file changed refuses it."""
     pytest.importorskip("stable_baselines3")
     specs, _ = lbp.shipped_agent_specs()
-    spec = next(s for s in specs if s.label == "RL ppo_residual_sosmc_suite2")
-    assert spec.target == "ppo_residual_sosmc_suite2"
-    write_evil_zip(shipped_copy / "ppo_residual_sosmc_suite2.zip", marker)
+    spec = next(s for s in specs if s.label == "RL ppo_residual_sosmc_suite2_turning")
+    assert spec.target == "ppo_residual_sosmc_suite2_turning"
+    write_evil_zip(shipped_copy / "ppo_residual_sosmc_suite2_turning.zip", marker)
     lbp._AGENT_CACHE.clear()  # a fresh worker process
     with pytest.raises(SosmcError, match="refusing to load a modified shipped file"):
         spec.build(get_scenario("nominal"))
@@ -198,21 +199,21 @@ def test_every_process_checks_the_manifest_when_it_builds_a_shipped_agent(shippe
 def test_working_directory_never_shadows_a_shipped_agent(tmp_path, monkeypatch, marker):
     pytest.importorskip("stable_baselines3")
     monkeypatch.chdir(tmp_path)
-    write_evil_zip(tmp_path / "ppo_residual_sosmc_suite2.zip", marker)
-    write_metadata(tmp_path / "ppo_residual_sosmc_suite2.json")
-    agent = agents.load_agent("ppo_residual_sosmc_suite2")
-    assert agent.metadata == json.loads((REAL_DIR / "ppo_residual_sosmc_suite2.json").read_text())
+    write_evil_zip(tmp_path / "ppo_residual_sosmc_suite2_turning.zip", marker)
+    write_metadata(tmp_path / "ppo_residual_sosmc_suite2_turning.json")
+    agent = agents.load_agent("ppo_residual_sosmc_suite2_turning")
+    assert agent.metadata == json.loads((REAL_DIR / "ppo_residual_sosmc_suite2_turning.json").read_text())
     assert not marker.exists()
     # naming the file by a path is trusting it: it is loaded as named (and here it runs the payload)
-    with pytest.raises(SosmcError, match=r"ppo_residual_sosmc_suite2\.zip"):
-        agents.load_agent("./ppo_residual_sosmc_suite2.zip")
+    with pytest.raises(SosmcError, match=r"ppo_residual_sosmc_suite2_turning\.zip"):
+        agents.load_agent("./ppo_residual_sosmc_suite2_turning.zip")
     assert marker.exists()
 
 
 def test_bare_names_and_paths():
-    assert agents.is_shipped_name("ppo_residual_sosmc_suite2")
-    assert agents.is_shipped_name(Path("ppo_residual_sosmc_suite2"))
-    name = "ppo_residual_sosmc_suite2"
+    assert agents.is_shipped_name("ppo_residual_sosmc_suite2_turning")
+    assert agents.is_shipped_name(Path("ppo_residual_sosmc_suite2_turning"))
+    name = "ppo_residual_sosmc_suite2_turning"
     for text in (f"./{name}", f"{name}.zip", f"dir/{name}", f"/abs/{name}", "~/x", "", ".", ".."):
         assert not agents.is_shipped_name(text), text
 
@@ -257,13 +258,14 @@ def test_ilc_files_are_read_without_pickle(tmp_path, marker):
 
 def _user_model(tmp_path: Path, meta_text: str | None, zip_bytes: bytes | None = None) -> Path:
     model = tmp_path / "user.zip"
-    model.write_bytes((REAL_DIR / "ppo_residual_sosmc_suite2.zip").read_bytes() if zip_bytes is None else zip_bytes)
+    real = (REAL_DIR / "ppo_residual_sosmc_suite2_turning.zip").read_bytes()
+    model.write_bytes(real if zip_bytes is None else zip_bytes)
     if meta_text is not None:
         (tmp_path / "user.json").write_text(meta_text)
     return model
 
 
-GOOD_META = (REAL_DIR / "ppo_residual_sosmc_suite2.json").read_text()
+GOOD_META = (REAL_DIR / "ppo_residual_sosmc_suite2_turning.json").read_text()
 DIRECT_META = json.dumps({**json.loads(GOOD_META), "wrappers": {"residual": None}})  # the wrong task for the model
 
 
@@ -279,8 +281,8 @@ def _zip_of(entries: dict[str, bytes]) -> bytes:
 
 def _corrupt_entry() -> bytes:
     """The residual model with one byte of the compressed policy.pth flipped (the CRC catches it)."""
-    data = bytearray((REAL_DIR / "ppo_residual_sosmc_suite2.zip").read_bytes())
-    with zipfile.ZipFile(REAL_DIR / "ppo_residual_sosmc_suite2.zip") as z:
+    data = bytearray((REAL_DIR / "ppo_residual_sosmc_suite2_turning.zip").read_bytes())
+    with zipfile.ZipFile(REAL_DIR / "ppo_residual_sosmc_suite2_turning.zip") as z:
         info = z.getinfo("policy.pth")
     start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
     data[start + info.compress_size // 2] ^= 0xFF
@@ -297,7 +299,7 @@ BAD_FILES = [
     ("bad_wrappers", '{"algo": "ppo", "wrappers": {"residual": {"base": "sosmc"}}}', None, "'wrappers.residual' must"),
     ("wrong_task", DIRECT_META, None, r"spaces .* do not fit a direct agent"),
     ("empty_zip", GOOD_META, b"", r"user.zip: not a zip file \(0 bytes"),
-    ("truncated_zip", GOOD_META, (REAL_DIR / "ppo_residual_sosmc_suite2.zip").read_bytes()[:90_000],
+    ("truncated_zip", GOOD_META, (REAL_DIR / "ppo_residual_sosmc_suite2_turning.zip").read_bytes()[:90_000],
      r"user.zip: not a zip file \(90000 bytes; truncated"),
     ("text_file", GOOD_META, b"hello, I am not a model\n" * 10, "user.zip: not a zip file"),
     ("other_zip", GOOD_META, _zip_of({"readme.txt": b"hi"}), r"not a Stable-Baselines3 model: the zip lacks \['data'"),
