@@ -66,7 +66,7 @@ def summarize(runs: dict[str, list[tuple[float, float, float]]]) -> dict[str, An
 
 def table(summary: dict[str, Any]) -> str:
     first = next(iter(summary.values()))
-    heads = [f"{ph / math.pi:.2g} pi" if ph else "0" for ph in first["phase"]]
+    heads = [f"{ph / math.pi:.3g} pi" if ph else "0" for ph in first["phase"]]
     lines = ["| policy | " + " | ".join(heads) + " | rms max / min | rho max / min |",
              "|---|" + "---|" * (len(heads) + 2)]  # fmt: skip
     for label, s in summary.items():

@@ -22,7 +22,7 @@ examples:
   sosmc-gym plot                                   # adaptive SOSMC, gamma=100, on the circle
   sosmc-gym plot --policy kelly --out kelly.png
   sosmc-gym plot --policy sosmc --gamma 0 --alpha 0.6 --tau-e 0.005
-  sosmc-gym plot --policy ppo_residual_sosmc_suite2       # a shipped agent: its residual and base command too
+  sosmc-gym plot --policy ppo_residual_sosmc_suite2_turning       # a shipped agent: its residual and base command too
   sosmc-gym plot --policy logs/ppo/RTRobotResidual-v0_1/RTRobotResidual-v0.zip   # an RL Zoo model
 """
 
@@ -32,9 +32,9 @@ def add_episode_arguments(p: argparse.ArgumentParser, default_policy: str = "sos
     g = p.add_argument_group("episode")
     g.add_argument("--policy", "-p", default=default_policy, metavar="NAME",
                    help=f"reference controller, one of: {', '.join(sorted(CONTROLLERS))}; or a trained agent: a "
-                        "shipped agent's name (e.g. ppo_residual_sosmc_suite2) or a model file PATH.zip (sosmc-gym "
-                        "train's, or a plain SB3 / RL Zoo model; WARNING: loading a model unpickles it: trusted "
-                        "files only)")  # fmt: skip
+                        "shipped agent's name (e.g. ppo_residual_sosmc_suite2_turning) or a model file PATH.zip "
+                        "(sosmc-gym train's, or a plain SB3 / RL Zoo model; WARNING: loading a model unpickles it: "
+                        "trusted files only)")  # fmt: skip
     g.add_argument("--env", default=None, metavar="ID",
                    help="the registered id a --policy model without sosmc-gym metadata was trained on "
                         "(default: the task its observation space fits)")

@@ -26,7 +26,7 @@ file are ever loaded:
   size, and whose bytes on disk match that entry (the bytes checked are the bytes loaded).
   :func:`list_shipped_agents` lists only those; a file in the folder that the manifest does
   not list is ignored, a listed file whose hash differs is refused (:func:`shipped_agent_problems`
-  says why). ``load_agent("ppo_residual_sosmc_suite2")``, a bare name (no path separator, no suffix), resolves
+  says why). ``load_agent("ppo_residual_sosmc_suite2_turning")``, a bare name (no path separator, no suffix), resolves
   only to the shipped agent of that name, never to a file of the working directory; so does
   any path into the shipped folder itself. The shipped ILC (``ilc_sosmc.npz``) is checked the
   same way (:func:`shipped_file`) and read with ``allow_pickle=False``.
@@ -529,7 +529,7 @@ def shipped_agent_names(folder: str | Path | None = None) -> list[str]:
 
 
 def is_shipped_name(path: str | Path) -> bool:
-    """True if ``path`` is a bare agent name: no path separator, no suffix (``"ppo_residual_sosmc_suite2"``).
+    """True if ``path`` is a bare agent name: no path separator, no suffix (``"ppo_residual_sosmc_suite2_turning"``).
 
     A bare name refers only to a shipped agent; anything else is a path.
     """
@@ -741,9 +741,9 @@ def load_agent(path: str | Path, base_alpha: float | None = None, device: str = 
     Parameters
     ----------
     path : str or Path
-        A bare name (``"ppo_residual_sosmc_suite2"``: no path separator, no suffix) is a shipped agent of
+        A bare name (``"ppo_residual_sosmc_suite2_turning"``: no path separator, no suffix) is a shipped agent of
         :func:`list_shipped_agents`, checked against the manifest; the working directory never
-        shadows it. Anything else (``"./ppo_residual_sosmc_suite2.zip"``, ``"runs/a/final.zip"``, ``"m.zip"``)
+        shadows it. Anything else (``"./ppo_residual_sosmc_suite2_turning.zip"``, ``"runs/a/final.zip"``, ``"m.zip"``)
         is a model file loaded as named, with its ``<name>.json`` metadata beside it (a path
         without ``.zip`` also tries ``<path>.zip``). A path into the shipped folder is checked
         against the manifest like a name.
