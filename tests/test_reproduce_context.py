@@ -65,12 +65,23 @@ GOLDEN_BISECTION = [
 ]
 
 
+#: Relative tolerance of those raw floats on another CPU: numpy's SIMD ``sin``/``cos``/``arctan2`` of the path
+#: differ in the last bit between CPUs (AVX-512, AVX2, none), which moved raw metrics by at most 6.9e-12
+#: (benchmarks/numpy_reproducibility.out.txt); on the recording machine they are equal bit for bit.
+CROSS_CPU_RTOL = 1e-9
+
+
 @pytest.mark.parametrize(("batched", "golden"), [(True, GOLDEN_GRID), (False, GOLDEN_BISECTION)])
-def test_default_base_reproduces_the_old_numbers_bit_for_bit(batched, golden):
+def test_default_base_reproduces_the_old_numbers_to_the_cross_cpu_digits(batched, golden):
     rows = simulate_many([g[0] for g in golden], batched=batched)
     for (spec, rms_r, rms_phi, t_div), row in zip(golden, rows, strict=True):
-        got = tuple(None if row[k] is None else repr(row[k]) for k in ("rms_r", "rms_phi", "divergence_time"))
-        assert got == (rms_r, rms_phi, t_div), spec
+        for key, want in (("rms_r", rms_r), ("rms_phi", rms_phi)):
+            if want is None:
+                assert row[key] is None, (spec, key)
+            else:
+                assert row[key] == pytest.approx(float(want), rel=CROSS_CPU_RTOL, abs=0.0), (spec, key)
+        got_div = None if row["divergence_time"] is None else repr(row["divergence_time"])
+        assert got_div == t_div, spec
         assert repr(row["tau_e"]) == ("0.0025" if spec.tau_e is None else repr(spec.tau_e))
         assert repr(row["tau_m"]) == "0.008816326530612243"
 

@@ -183,13 +183,17 @@ def test_shipped_records_give_the_tuned_reference_policies(label, controller):
 
 def test_shipped_record_is_what_its_command_produces():
     """The first trials of the shipped study, re-run: the same gains, the same train objective (the seeded
-    sampler's next point depends only on the trials before it)."""
+    sampler's next point depends only on the trials before it). Equal bit for bit on the recording machine; on
+    another CPU numpy's SIMD kernels (in the sampler and the simulation) move the last bit (measured: one ulp of a
+    gain on an AVX2 machine against the AVX-512 one that recorded it), hence rel 1e-9."""
     rec = shipped_record("sosmc")
     assert rec["command"][:2] == ["sosmc-gym", "tune"]
     n = 12
     again = tune("sosmc", n, seed=rec["seed"], n_draws=rec["trials"][0]["train"]["n_draws"], top_k=1)
     for a, b in zip(again["trials"], rec["trials"][:n], strict=True):
-        assert a["params"] == b["params"]
+        assert a["params"].keys() == b["params"].keys()
+        for key, value in b["params"].items():
+            assert math.isclose(a["params"][key], value, rel_tol=1e-9), key
         assert math.isclose(a["train"]["objective"], b["train"]["objective"], rel_tol=1e-9, abs_tol=1e-12)
 
 
