@@ -355,7 +355,7 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
     controller computes ``u_base`` from the row's observation, the command is
     ``u = u_base + scale * clip(a, -1, 1)`` and the batched env receives ``clip(u / u_max, -1, 1)`` (float32,
     the row's ``u_max``). Observation (26 features, :data:`~sosmc_gym.envs.wrappers.RESIDUAL_OBS_NAMES`; with
-    ``observation="invariant"`` the 21 of :data:`~sosmc_gym.envs.wrappers.INVARIANT_OBS_NAMES` and the angular
+    ``observation="invariant"`` or ``"turning"`` the 21 of :data:`~sosmc_gym.envs.wrappers.INVARIANT_OBS_NAMES` and the angular
     residual signed by the row's ``sigma``, as the scalar wrapper does it), reward, flags and info per row are
     the scalar residual env's bit for bit.
 
@@ -368,7 +368,7 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
     | scale | tuple of float | (10.0, 20.0) | N, N m | residual bound per joint |
     | gamma | float or None | None | SI | adaptation gain of a named adaptive base (default 100) |
     | alpha | float or None | None | 1 | initial-estimate scale of every row; None: each row's ``context.theta_hat0`` |
-    | observation | str | "full" | - | ``"full"`` (26 features) or ``"invariant"`` (21, no clock, sigma-signed action) |
+    | observation | str | "full" | - | ``"full"`` (26), ``"invariant"`` or ``"turning"`` (21, no clock, sigma-signed) |
     | history | int | 0 | samples | memory of the last ``history`` samples, as ResidualAction's (its "Memory") |
     | context | Context or list | Context() | - | one task for every row, or one per row |
     | context_space | ContextSpace, sampler or list | None | - | draw each row's context at each of its resets |

@@ -329,6 +329,9 @@ class ResidualAction(gym.Wrapper):
     On a path around which ``phi_dot_d`` changes sign (the benchmark circle: twice per revolution, where
     the path is tangent to a ray), ``sigma`` and the phi-channels flip there.
 
+    ``observation="turning"``: the same 21 features and signed action with ``sigma_k`` the sign of the reference
+    path's curvature (:func:`turning_sense`), which has the same two symmetries and is constant along any circle.
+
     ## Arguments
 
     | Parameter | Type | Default | Unit | Description |
@@ -336,7 +339,7 @@ class ResidualAction(gym.Wrapper):
     | env | gym.Env | - | - | an RTRobot env (possibly wrapped) |
     | base | str or ReferenceController | "sosmc" | - | base controller: a name in ``BASE_CONTROLLERS`` or an instance |
     | scale | tuple of float | (10.0, 20.0) | N, N m | residual bound per joint |
-    | observation | str | "full" | - | ``"full"`` (26 features) or ``"invariant"`` (21, sigma-signed action) |
+    | observation | str | "full" | - | ``"full"`` (26), ``"invariant"`` or ``"turning"`` (21, sigma-signed action) |
     | history | int | 0 | samples | memory: the last ``history`` samples' channels appended (below) |
     | **base_kwargs | | | | constructor overrides of a named base (``gamma``, ``alpha``) |
 
