@@ -355,9 +355,9 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
     controller computes ``u_base`` from the row's observation, the command is
     ``u = u_base + scale * clip(a, -1, 1)`` and the batched env receives ``clip(u / u_max, -1, 1)`` (float32,
     the row's ``u_max``). Observation (26 features, :data:`~sosmc_gym.envs.wrappers.RESIDUAL_OBS_NAMES`; with
-    ``observation="invariant"`` or ``"turning"`` the 21 of :data:`~sosmc_gym.envs.wrappers.INVARIANT_OBS_NAMES` and the angular
-    residual signed by the row's ``sigma``, as the scalar wrapper does it), reward, flags and info per row are
-    the scalar residual env's bit for bit.
+    ``observation="invariant"`` or ``"turning"`` the 21 of :data:`~sosmc_gym.envs.wrappers.INVARIANT_OBS_NAMES`
+    and the angular residual signed by the row's ``sigma``, as the scalar wrapper does it), reward, flags and
+    info per row are the scalar residual env's bit for bit.
 
     ## Arguments
 
