@@ -213,6 +213,22 @@ DR_ENV_VARIANTS: tuple[dict[str, Any], ...] = (
 
 #: ``--algo``: Stable-Baselines3's PPO, SAC, TD3 and sb3-contrib's RecurrentPPO (``pip install sb3-contrib``).
 ALGOS = ("ppo", "sac", "td3", "recurrent_ppo")
+#: ``learning_rate="lin_<initial>"`` (the RL Zoo's spelling): the rate falls linearly from ``initial`` to 0.
+LINEAR_PREFIX = "lin_"
+
+
+def learning_rate_value(value: float | str) -> Any:
+    """The SB3 ``learning_rate`` for a checked value: a constant, or for ``"lin_<initial>"`` SB3's own
+    ``LinearSchedule(initial, 0, 1)``, which SB3 calls with the remaining progress (1 at the start, 0 at the
+    end of ``learn``), so the rate is ``initial * progress_remaining`` as in the RL Zoo's ``linear_schedule``.
+    """
+    if isinstance(value, str) and value.startswith(LINEAR_PREFIX):
+        from stable_baselines3.common.utils import LinearSchedule
+
+        return LinearSchedule(float(value[len(LINEAR_PREFIX):]), 0.0, 1.0)
+    return value
+
+
 #: The algorithms that collect whole rollouts of ``n_envs * n_steps`` samples (on-policy).
 ON_POLICY = ("ppo", "recurrent_ppo")
 TASKS = ("residual", "direct")
@@ -261,21 +277,26 @@ class _Bool:
 class _Either:
     """One of several specifications (a :class:`Range`, :class:`_Bool`, ...) or one of some literal values."""
 
-    def __init__(self, *specs: Any, literals: Iterable[Any] = (), prefixes: Iterable[str] = ()) -> None:
+    def __init__(self, *specs: Any, literals: Iterable[Any] = (), prefixes: Iterable[str] = (),
+                 prefixed: Any = None) -> None:
         self.specs, self.literals, self.prefixes = specs, tuple(literals), tuple(prefixes)
+        #: the range of the number after a prefix (SAC's "auto_0.1", a schedule's "lin_3e-4"); None: any number > 0
+        self.prefixed = prefixed
 
     def __contains__(self, value: object) -> bool:
         if any(value is lit or (value == lit and type(value) is type(lit)) for lit in self.literals):
             return True
         if isinstance(value, str) and any(value.startswith(p) for p in self.prefixes):
             try:
-                return float(value.split("_", 1)[1]) > 0  # SAC's "auto_0.1": auto-tuned, initial value 0.1
+                number = float(value.split("_", 1)[1])
             except (IndexError, ValueError):
                 return False
+            return number > 0 if self.prefixed is None else number in self.prefixed
         return any(value in s for s in self.specs)
 
     def describe(self) -> str:
-        parts = [json.dumps(lit) for lit in self.literals] + [f'"{p}<number > 0>"' for p in self.prefixes]
+        number = "number > 0" if self.prefixed is None else self.prefixed.describe()
+        parts = [json.dumps(lit) for lit in self.literals] + [f'"{p}<{number}>"' for p in self.prefixes]
         return " or ".join([*parts, *(s.describe() for s in self.specs)])
 
 
@@ -317,7 +338,10 @@ class _PolicyKwargs:
 
 
 def _model_parameters() -> dict[str, dict[str, Any]]:
-    lr, gamma, batch = float_range(0.0, 1.0, lo_open=True), float_range(0.0, 1.0, lo_open=True), int_range(1, 2**20)
+    gamma, batch = float_range(0.0, 1.0, lo_open=True), int_range(1, 2**20)
+    # a constant, or the RL Zoo's "lin_<initial>": annealed linearly to 0 over the run (see learning_rate_value)
+    lr = _Either(float_range(0.0, 1.0, lo_open=True), prefixes=(LINEAR_PREFIX,),
+                 prefixed=float_range(0.0, 1.0, lo_open=True))
     coef = float_range(0.0, 100.0)
     common = {"learning_rate": lr, "gamma": gamma, "batch_size": batch, "stats_window_size": int_range(1, 10**6),
               "use_sde": _Bool(), "sde_sample_freq": int_range(-1, 10**6)}  # fmt: skip

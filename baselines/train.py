@@ -53,6 +53,7 @@ from sosmc_gym.baselines.hyperparams import (
     VEC_MODES,
     check_override,
     get_hyperparams,
+    learning_rate_value,
     parse_override,
 )
 
@@ -839,6 +840,8 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
     pk = dict(model_kw.pop("policy_kwargs", {}))
     if isinstance(pk.get("activation_fn"), str):
         pk["activation_fn"] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[pk["activation_fn"]]
+    if "learning_rate" in model_kw:
+        model_kw["learning_rate"] = learning_rate_value(model_kw["learning_rate"])
     noise_std = model_kw.pop("action_noise_std", None)
     if noise_std is not None:
         model_kw["action_noise"] = NormalActionNoise(np.zeros(2), noise_std * np.ones(2))
