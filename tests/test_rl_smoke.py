@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sosmc_gym.errors import SosmcError
 from sosmc_gym.sim.context import Context
 
 pytest.importorskip("stable_baselines3")
@@ -160,6 +161,30 @@ def test_contract_errors(tmp_path):
     with pytest.raises(ValueError, match="Unknown task"):
         get_hyperparams("ppo", "other")
     assert list_shipped_agents(tmp_path) == []
+
+
+def test_linear_learning_rate_falls_to_zero_over_the_run(tmp_path):
+    """``--set learning_rate="lin_X"`` is the RL Zoo's linear schedule: X at the start, X/2 halfway, 0 at the end,
+    and the optimizer's rate at the last update is the schedule's at the progress left then."""
+    from sosmc_gym.baselines.hyperparams import learning_rate_value, parse_override
+
+    assert parse_override('learning_rate="lin_3e-4"', "ppo") == ("learning_rate", "lin_3e-4")
+    for bad in ('"lin_2"', '"lin_0"', '"lin_nan"', '"lin_"', '"exp_1e-3"'):
+        with pytest.raises(SosmcError, match=r'learning_rate must be "lin_<a number > 0 and <= 1>" or a number'):
+            parse_override(f"learning_rate={bad}", "ppo")
+    schedule = learning_rate_value("lin_3e-4")
+    assert [schedule(p) for p in (1.0, 0.5, 0.0)] == pytest.approx([3e-4, 1.5e-4, 0.0], abs=1e-18)
+    assert learning_rate_value(1e-3) == 1e-3
+    # two rollouts of 2 envs x 64 steps: the updates run at progress left 1/2 and 0
+    out = _train(tmp_path, "--algo", "ppo", "--timesteps", "256", "--eval-freq", "100000",
+                 "--set", 'learning_rate="lin_1e-3"', *TINY["ppo"])
+    meta = json.loads((out / "final.json").read_text())
+    assert meta["hyperparams"]["model"]["learning_rate"] == "lin_1e-3"  # recorded as given: the command's value
+    from stable_baselines3 import PPO
+
+    model = PPO.load(str(out / "final.zip"))
+    assert model.lr_schedule(0.25) == pytest.approx(2.5e-4, rel=1e-12)
+    assert model.policy.optimizer.param_groups[0]["lr"] == 0.0
 
 
 def test_hyperparameter_table_is_complete():
