@@ -340,8 +340,8 @@ class _PolicyKwargs:
 def _model_parameters() -> dict[str, dict[str, Any]]:
     gamma, batch = float_range(0.0, 1.0, lo_open=True), int_range(1, 2**20)
     # a constant, or the RL Zoo's "lin_<initial>": annealed linearly to 0 over the run (see learning_rate_value)
-    lr = _Either(float_range(0.0, 1.0, lo_open=True), prefixes=(LINEAR_PREFIX,),
-                 prefixed=float_range(0.0, 1.0, lo_open=True))
+    rate = float_range(0.0, 1.0, lo_open=True)
+    lr = _Either(rate, prefixes=(LINEAR_PREFIX,), prefixed=rate)
     coef = float_range(0.0, 100.0)
     common = {"learning_rate": lr, "gamma": gamma, "batch_size": batch, "stats_window_size": int_range(1, 10**6),
               "use_sde": _Bool(), "sde_sample_freq": int_range(-1, 10**6)}  # fmt: skip
