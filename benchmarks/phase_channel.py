@@ -5,7 +5,8 @@ shipped agents, or a model file of ``sosmc-gym train`` with its ``.json`` beside
 the start phase 0 and a quarter turn later (``path.phase = pi / 2``), env seed 0, three ways, and prints
 rms_r / rms_phi [um] of both starts with the relative change (the quantity ``tests/test_phase_shift.py`` bounds):
 
-- ``as trained``: the agent as it is;
+- ``as trained``: the agent as it is, with the base controller's estimate at the episode's end (the
+  ``theta_hat*_rel`` features of the last observation, relative to the nominal parameters) from both starts;
 - ``estimate inputs held``: the three ``theta_hat*_rel`` features of the agent's observation replaced by 0 (the
   nominal estimate) before the network sees them; the base controller still adapts. If the agent used the
   estimate as a cue of which start it is in, this removes the change;
@@ -33,22 +34,29 @@ from sosmc_gym.envs.wrappers import INVARIANT_OBS_NAMES, RESIDUAL_OBS_NAMES
 STARTS = (0.0, math.pi / 2)
 
 
-class EstimateInputsHeld:
-    """A residual agent whose ``theta_hat*_rel`` observation features read 0 (the rest as is)."""
+class EstimateInputs:
+    """A residual agent that records the ``theta_hat*_rel`` features of its last observation (the base
+    controller's estimate relative to nominal, :attr:`last` [1]) and, with ``hold``, replaces them by 0 before the
+    network sees them (the rest of the observation as is)."""
 
-    def __init__(self, agent: Any) -> None:
-        self.agent = agent
+    def __init__(self, agent: Any, hold: bool) -> None:
+        self.agent, self.hold = agent, hold
         names = RESIDUAL_OBS_NAMES if agent.wrappers.get("observation", "full") == "full" else INVARIANT_OBS_NAMES
         self.index = [i for i, n in enumerate(names) if n.startswith("theta_hat")]
+        #: The estimate features' scale: ``theta_hat*_rel/0.2`` is the relative deviation divided by 0.2.
+        self.scale = np.array([float(names[i].split("/")[1]) for i in self.index])
+        self.last = np.zeros(len(self.index))
 
     def wrap_env(self, env: Any) -> Any:
         return self.agent.wrap_env(env)
 
     def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:  # fmt: skip
-        held = np.array(obs, copy=True)
-        held[..., self.index] = 0.0
-        return self.agent.predict(held, state=state, episode_start=episode_start, deterministic=deterministic)
+        seen = np.array(obs, copy=True)
+        self.last = seen[..., self.index] * self.scale
+        if self.hold:
+            seen[..., self.index] = 0.0
+        return self.agent.predict(seen, state=state, episode_start=episode_start, deterministic=deterministic)
 
 
 def base_not_adapting(agent: Any) -> Any:
@@ -58,15 +66,18 @@ def base_not_adapting(agent: Any) -> Any:
     return agent.copy_with(metadata)
 
 
-def cell(policy: Any) -> str:
-    """rms at both starts [um] and the change (inf for a diverged episode)."""
-    res = []
+def run(policy: Any) -> tuple[str, list[np.ndarray]]:
+    """rms at both starts [um] with the change (inf for a diverged episode), and the estimate the policy saw last
+    at each start (an :class:`EstimateInputs`; else empty)."""
+    res, ends = [], []
     for phase in STARTS:
         r = evaluate(policy, context=Context().replace(**{"path.phase": phase}), seed=0)
         res.append((math.inf, math.inf) if r.diverged else (r.rms_r, r.rms_phi))
+        if isinstance(policy, EstimateInputs):
+            ends.append(policy.last)
     (a_r, a_p), (b_r, b_p) = res
     return (f"{a_r * 1e6:.1f} / {a_p * 1e6:.1f} -> {b_r * 1e6:.1f} / {b_p * 1e6:.1f} "
-            f"({b_r / a_r - 1:+.0%} / {b_p / a_p - 1:+.0%})")  # fmt: skip
+            f"({b_r / a_r - 1:+.0%} / {b_p / a_p - 1:+.0%})"), ends  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -80,12 +91,15 @@ def main(argv: list[str] | None = None) -> int:
     agents = [load_agent(n) for n in names]
     if args.agents and any(not a.is_residual for a in agents):
         p.error("every agent must be a residual agent (a direct agent has no base controller)")
-    print("| policy | as trained: start 0 -> pi/2 [um] (change) | estimate inputs held | base not adapting |")
-    print("|---|---|---|---|")
+    print("| policy | as trained: start 0 -> pi/2 [um] (change) | base estimate at the end, rel. to nominal: start 0 "
+          "-> pi/2 | estimate inputs held | base not adapting |")  # fmt: skip
+    print("|---|---|---|---|---|")
     for name, agent in zip(names, agents, strict=True):
         if not agent.is_residual:
             continue
-        cells = [cell(agent), cell(EstimateInputsHeld(agent)), cell(base_not_adapting(agent))]
+        trained, ends = run(EstimateInputs(agent, hold=False))
+        estimate = " -> ".join("[" + ", ".join(f"{v:+.0%}" for v in e) + "]" for e in ends)
+        cells = [trained, estimate, run(EstimateInputs(agent, hold=True))[0], run(base_not_adapting(agent))[0]]
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
     return 0
 
