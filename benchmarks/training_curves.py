@@ -3,7 +3,8 @@
 ``python benchmarks/training_curves.py RUN_DIR [RUN_DIR ...] --out docs/images/suite2_training`` reads each run's
 ``final.json`` (its ``eval_history``: every ``--eval-freq`` evaluation on suite 2.0's validation set) and writes
 ``OUT.csv`` (run, label, timesteps, n_failed, iqm_ratio, nominal rms_r, rms_phi) and ``OUT.png`` (the IQM of rho
-per run against the training steps; a run's label is its folder name).
+per run against the training steps; a run's label is its folder name, its colour its design's: the name
+without a trailing ``_s<seed>``).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -25,6 +27,15 @@ def curves(run_dir: Path) -> list[dict]:
                      "iqm_ratio": v["iqm_ratio"], "nominal_rms_r": nom.get("rms_r"),
                      "nominal_rms_phi": nom.get("rms_phi")})  # fmt: skip
     return rows
+
+
+#: Line styles of a design's seeds, in the order given.
+STYLES = ("-", "--", ":", "-.")
+
+
+def design_of(run_name: str) -> str:
+    """A run folder's design: its name without a trailing ``_s<seed>``."""
+    return re.sub(r"_s\d+$", "", run_name)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,10 +55,14 @@ def main(argv: list[str] | None = None) -> int:
         w.writeheader()
         w.writerows(all_rows)
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    # one colour per design (the folder name without its "_sN" seed suffix), one line style per seed of it
+    designs = list(dict.fromkeys(design_of(d.name) for d in args.runs))
+    seen: dict[str, int] = {}
     for d in args.runs:
         rows = [r for r in all_rows if r["run"] == d.name]
-        style = "-" if "inv" in d.name else "--"
-        ax.plot([r["timesteps"] / 1e6 for r in rows], [r["iqm_ratio"] for r in rows], style, label=d.name)
+        k = seen[design_of(d.name)] = seen.get(design_of(d.name), -1) + 1
+        ax.plot([r["timesteps"] / 1e6 for r in rows], [r["iqm_ratio"] for r in rows], STYLES[k % len(STYLES)],
+                color=f"C{designs.index(design_of(d.name)) % 10}", label=d.name)  # fmt: skip
     ax.axhline(1.0, color="k", lw=0.8)
     ax.set_yscale("log")
     ax.set_xlabel("training steps [millions]")

@@ -64,3 +64,35 @@ def test_a_quarter_turn_start_phase_changes_a_train_only_agent_by_less_than_a_qu
 
     change = _change(load_agent(name))
     assert all(abs(c) < BOUND for c in change), f"{name}: rms_r {change[0]:+.1%}, rms_phi {change[1]:+.1%}"
+
+
+def _start_radial_rate(ctx: Context) -> float:
+    """``r_dot_d`` at the first sample of ``ctx``'s episode (the robot starts at rest there) [m/s]."""
+    from sosmc_gym.envs.env import OBS_NAMES, RTRobotEnv
+
+    obs, _ = RTRobotEnv(context=ctx).reset(seed=0)
+    assert obs[OBS_NAMES.index("r_dot")] == 0.0  # so r_dot_d(0) is the start's radial velocity error
+    return float(obs[OBS_NAMES.index("r_dot_d")])
+
+
+def test_the_quarter_turn_start_is_a_radial_velocity_step_the_train_set_never_has():
+    """Why a quarter turn later is another task: the robot starts at rest, and on a circle
+    ``x_c + R cos(w t + p), y_c + R sin(w t + p)`` the reference's radial rate at the start is
+    ``r_dot_d(0) = R w (y_c cos p - x_c sin p) / r_d(0)``: at ``p = 0`` (every train draw) only the small centre
+    offset ``y_c`` makes it non-zero; at ``p = pi / 2`` (the benchmark circle: ``x_c = 0.5``) it is
+    ``-x_c R w / r_d(0)``, nine times the train set's largest."""
+    from sosmc_gym.bench.suite2 import TRAIN_SPACE, sample_train
+
+    for ctx in [*sample_train(16, seed=7), NOMINAL, QUARTER]:
+        p = ctx.path
+        w = p.direction * 2.0 * math.pi / p.period
+        x0, y0 = p.x_c + p.radius * math.cos(p.phase), p.y_c + p.radius * math.sin(p.phase)
+        expected = p.radius * w * (p.y_c * math.cos(p.phase) - p.x_c * math.sin(p.phase)) / math.hypot(x0, y0)
+        assert _start_radial_rate(ctx) == pytest.approx(expected, rel=1e-7, abs=1e-12)  # float32 observation
+    rng = {k: TRAIN_SPACE.to_dict()["ranges"][f"path.{k}"] for k in ("x_c", "y_c", "radius", "period")}
+    # the train set's largest |r_dot_d(0)| is at most |y_c| R w / (x_c + R) with each factor at its bound
+    worst = max(abs(rng["y_c"]["lo"]), abs(rng["y_c"]["hi"])) * rng["radius"]["hi"] * 2.0 * math.pi \
+        / rng["period"]["lo"] / (rng["x_c"]["lo"] + rng["radius"]["lo"])  # fmt: skip
+    assert all(abs(_start_radial_rate(ctx)) <= worst for ctx in sample_train(64, seed=8))
+    assert abs(_start_radial_rate(NOMINAL)) == 0.0
+    assert abs(_start_radial_rate(QUARTER)) > 9 * worst
