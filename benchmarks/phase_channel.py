@@ -1,9 +1,10 @@
-"""Through which channel does a quarter-turn start-phase shift reach a residual agent? Two counterfactuals.
+"""Through which channel does a quarter-turn start-phase shift reach a residual agent? Three counterfactuals.
 
 ``python benchmarks/phase_channel.py [AGENT ...]`` runs each residual agent (a shipped agent's name, default: all
 shipped agents, or a model file of ``sosmc-gym train`` with its ``.json`` beside it) on the benchmark circle from
-the start phase 0 and a quarter turn later (``path.phase = pi / 2``), env seed 0, three ways, and prints
-rms_r / rms_phi [um] of both starts with the relative change (the quantity ``tests/test_phase_shift.py`` bounds):
+the start phase 0 and a quarter turn later (``path.phase = pi / 2``), env seed 0, and prints
+rms_r / rms_phi [um] of both starts with the relative change (the quantity ``tests/test_phase_shift.py`` bounds),
+four ways (SOSMC gamma = 100 first, as the reference: its estimate is not an input, and not adapting is gamma = 0):
 
 - ``as trained``: the agent as it is, with the base controller's estimate at the episode's end (the
   ``theta_hat*_rel`` features of the last observation, relative to the nominal parameters) from both starts;
@@ -12,9 +13,13 @@ rms_r / rms_phi [um] of both starts with the relative change (the quantity ``tes
   estimate as a cue of which start it is in, this removes the change;
 - ``base not adapting``: the base controller's adaptation gain ``gamma`` set to 0, so that its estimate stays at
   ``theta_hat0`` whatever the start; the agent's inputs are the true ones. If the change came from the base's
-  estimate landing elsewhere after another start transient (a different closed loop), this removes it.
+  estimate landing elsewhere after another start transient (a different closed loop), this removes it;
+- ``started at the reference's velocity``: the agent as it is, but the robot starts at ``q_dot0 = q_dot_d(0)``
+  (context features ``q_dot0.r``, ``q_dot0.phi``) instead of at rest, so that neither start has a velocity step
+  (the robot at rest while the reference moves: at phase 0 in phi only, a quarter turn later in r as well). If
+  the change came from the two starts' different velocity steps, this removes it.
 
-Both counterfactuals put the agent off its training distribution, so their absolute RMS is not a design's; only
+The counterfactuals put the agent off its training distribution, so their absolute RMS is not a design's; only
 which one removes the change is the finding.
 """
 
@@ -28,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from sosmc_gym import Context, evaluate
+from sosmc_gym import AdaptiveSOSMC, Context, evaluate
+from sosmc_gym.envs.env import OBS_NAMES, RTRobotEnv
 from sosmc_gym.envs.wrappers import INVARIANT_OBS_NAMES, RESIDUAL_OBS_NAMES
 
 STARTS = (0.0, math.pi / 2)
@@ -66,12 +72,20 @@ def base_not_adapting(agent: Any) -> Any:
     return agent.copy_with(metadata)
 
 
-def run(policy: Any) -> tuple[str, list[np.ndarray]]:
+def matched(ctx: Context) -> Context:
+    """``ctx`` with the robot started at the reference's velocity (``q_dot0 = q_dot_d(0)``) instead of at rest."""
+    obs, _ = RTRobotEnv(context=ctx).reset(seed=0)
+    v = [float(obs[OBS_NAMES.index(n)]) for n in ("r_dot_d", "phi_dot_d")]
+    return ctx.replace(**{"q_dot0.r": v[0], "q_dot0.phi": v[1]})
+
+
+def run(policy: Any, started_matched: bool = False) -> tuple[str, list[np.ndarray]]:
     """rms at both starts [um] with the change (inf for a diverged episode), and the estimate the policy saw last
     at each start (an :class:`EstimateInputs`; else empty)."""
     res, ends = [], []
     for phase in STARTS:
-        r = evaluate(policy, context=Context().replace(**{"path.phase": phase}), seed=0)
+        ctx = Context().replace(**{"path.phase": phase})
+        r = evaluate(policy, context=matched(ctx) if started_matched else ctx, seed=0)
         res.append((math.inf, math.inf) if r.diverged else (r.rms_r, r.rms_phi))
         if isinstance(policy, EstimateInputs):
             ends.append(policy.last)
@@ -92,14 +106,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.agents and any(not a.is_residual for a in agents):
         p.error("every agent must be a residual agent (a direct agent has no base controller)")
     print("| policy | as trained: start 0 -> pi/2 [um] (change) | base estimate at the end, rel. to nominal: start 0 "
-          "-> pi/2 | estimate inputs held | base not adapting |")  # fmt: skip
-    print("|---|---|---|---|---|")
+          "-> pi/2 | estimate inputs held | base not adapting | started at the reference's velocity |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
+    sosmc = [run(AdaptiveSOSMC(gamma=100))[0], "-", "-", run(AdaptiveSOSMC(gamma=0))[0],
+             run(AdaptiveSOSMC(gamma=100), started_matched=True)[0]]  # fmt: skip
+    print("| SOSMC gamma=100 | " + " | ".join(sosmc) + " |", flush=True)
     for name, agent in zip(names, agents, strict=True):
         if not agent.is_residual:
             continue
         trained, ends = run(EstimateInputs(agent, hold=False))
         estimate = " -> ".join("[" + ", ".join(f"{v:+.0%}" for v in e) + "]" for e in ends)
-        cells = [trained, estimate, run(EstimateInputs(agent, hold=True))[0], run(base_not_adapting(agent))[0]]
+        cells = [trained, estimate, run(EstimateInputs(agent, hold=True))[0], run(base_not_adapting(agent))[0],
+                 run(agent, started_matched=True)[0]]
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
     return 0
 
