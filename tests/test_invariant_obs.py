@@ -174,6 +174,32 @@ def test_the_turning_features_are_the_invariant_ones_with_the_turning_sense():
     assert set(sig8.tolist()) == {-1.0, 1.0}
 
 
+def test_the_wide_turning_features_are_the_turning_ones_with_s_ten_times_wider():
+    """``"turning_wide"`` is ``"turning"`` but for ``s``: divided by 3e-3 m and 5e-3 rad instead of 3e-4 and
+    5e-4, so that it is clipped only beyond 30 mm and 50 mrad; every other feature, sigma and the episode are
+    the same (zero residual: the same closed loop)."""
+    from sosmc_gym.envs.wrappers import TURNING_WIDE_OBS_NAMES, WIDE_S_FACTOR, residual_obs_names, s_scale
+
+    turn, sig, _, info_t = episode(CCW, "turning", None)
+    wide, sig_w, _, info_w = episode(CCW, "turning_wide", None)
+    assert info_w["rms_r"] == info_t["rms_r"]
+    np.testing.assert_array_equal(sig_w, sig)
+    s_idx = [INVARIANT_OBS_NAMES.index(n) for n in ("s_r/3e-4", "sigma_s_phi/5e-4")]
+    rest = [i for i in range(N_INVARIANT_OBS) if i not in s_idx]
+    np.testing.assert_array_equal(wide[:, rest], turn[:, rest])
+    inside = np.abs(turn[:, s_idx]) < 10.0  # turning's s not clipped there
+    assert inside.any() and (~inside).any()  # SOSMC alone: s passes 3e-4 m or 5e-4 rad in the start transient
+    np.testing.assert_allclose(wide[:, s_idx][inside] * WIDE_S_FACTOR, turn[:, s_idx][inside], rtol=1e-6)
+    assert (np.abs(wide[:, s_idx][~inside]) >= 1.0 - 1e-6).all()
+    assert residual_obs_names("turning_wide") == TURNING_WIDE_OBS_NAMES
+    assert [TURNING_WIDE_OBS_NAMES[i] for i in s_idx] == ["s_r/3e-3", "sigma_s_phi/5e-3"]
+    assert [TURNING_WIDE_OBS_NAMES[i] for i in rest] == [INVARIANT_OBS_NAMES[i] for i in rest]
+    np.testing.assert_array_equal(s_scale("turning_wide"), [3e-3, 5e-3])
+    np.testing.assert_allclose(s_scale("turning_wide"), WIDE_S_FACTOR * s_scale("turning"), rtol=1e-15)
+    np.testing.assert_array_equal(s_scale("turning"), [3e-4, 5e-4])
+    assert make_residual_env(observation="turning_wide").obs_names == TURNING_WIDE_OBS_NAMES
+
+
 def test_bad_observation_names_are_refused():
     for bad in ("scaled", "Invariant", None, 3):
         with pytest.raises(SosmcError, match="Unknown residual observation"):
@@ -185,13 +211,21 @@ def test_bad_observation_names_are_refused():
 # -- the symmetries ----------------------------------------------------------------------------
 
 
+#: Feature tolerance of the rotation test per kind. ``"turning_wide"`` does not clip ``s`` under the linear
+#: policy, which then feeds it back: a rounding difference of one float32 feature grows along that loop
+#: (measured: 6e-16 at sample 300, 8e-7 at 350, 3e-5 at 400), so its features are compared more loosely; a
+#: broken invariance differs by order one (the full observation below: more than 1).
+ROTATION_TOL = {"invariant": 1e-6, "turning": 1e-6, "turning_wide": 1e-3}
+
+
 @pytest.mark.parametrize("kind", INVARIANT_OBSERVATIONS)
 def test_a_quarter_turn_rotation_is_the_same_episode(kind):
     ref, sig0, res0, info0 = episode(CCW, kind)
     rot, sig1, res1, info1 = episode(ROT90, kind)
-    np.testing.assert_allclose(rot, ref, rtol=1e-6, atol=1e-6)
+    tol = ROTATION_TOL[kind]
+    np.testing.assert_allclose(rot, ref, rtol=tol, atol=tol)
     np.testing.assert_array_equal(sig1, sig0)
-    np.testing.assert_allclose(res1, res0, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(res1, res0, rtol=tol, atol=1e-3 * tol)
     for key in ("rms_r", "rms_phi"):
         assert info1[key] == pytest.approx(info0[key], rel=1e-6)
     # the full observation sees the rotation (phi, phi_d) and the clock: it is not invariant
@@ -313,7 +347,10 @@ def test_metadata_observation_kinds_are_checked():
     assert agents.residual_observation(_meta(residual=None)["wrappers"]) is None
     turning = agents.parse_metadata(json.dumps(_meta(residual=RES, observation="turning")), "m.json")
     assert agents.residual_observation(turning["wrappers"]) == "turning"
-    with pytest.raises(SosmcError, match=r"of a residual agent must be one of \['full', 'invariant', 'turning'\]"):
+    wide = agents.parse_metadata(json.dumps(_meta(residual=RES, observation="turning_wide")), "m.json")
+    assert agents.residual_observation(wide["wrappers"]) == "turning_wide"
+    kinds = r"\['full', 'invariant', 'turning', 'turning_wide'\]"
+    with pytest.raises(SosmcError, match=r"of a residual agent must be one of " + kinds):
         agents.parse_metadata(json.dumps(_meta(residual=RES, observation="scaled")), "m.json")
     with pytest.raises(SosmcError, match=r"of a direct agent must be one of \['scaled', 'raw'\]"):
         agents.parse_metadata(json.dumps(_meta(residual=None, observation="invariant")), "m.json")

@@ -61,15 +61,12 @@ from .vector_env import (
 )
 from .wrappers import (
     DEFAULT_RESIDUAL_SCALE,
-    INVARIANT_OBS_NAMES,
     INVARIANT_OBSERVATIONS,
     N_HISTORY_ENTRIES,
     N_RESIDUAL_OBS,
     OBS_CLIP,
     OBS_SCALE,
-    RESIDUAL_OBS_NAMES,
     S_DOT_SCALE,
-    S_SCALE,
     SCALED_OBS_NAMES,
     THETA_SCALE,
     U_SCALE,
@@ -81,6 +78,8 @@ from .wrappers import (
     make_base_controller,
     observation_sense,
     push_history,
+    residual_obs_names,
+    s_scale,
 )
 
 #: A context sampler, ``sampler(rng, row) -> Context`` (``rng``: the row's generator).
@@ -355,7 +354,8 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
     controller computes ``u_base`` from the row's observation, the command is
     ``u = u_base + scale * clip(a, -1, 1)`` and the batched env receives ``clip(u / u_max, -1, 1)`` (float32,
     the row's ``u_max``). Observation (26 features, :data:`~sosmc_gym.envs.wrappers.RESIDUAL_OBS_NAMES`; with
-    ``observation="invariant"`` or ``"turning"`` the 21 of :data:`~sosmc_gym.envs.wrappers.INVARIANT_OBS_NAMES`
+    ``observation="invariant"``, ``"turning"`` or ``"turning_wide"`` the 21 of
+    :func:`~sosmc_gym.envs.wrappers.residual_obs_names`
     and the angular residual signed by the row's ``sigma``, as the scalar wrapper does it), reward, flags and
     info per row are the scalar residual env's bit for bit.
 
@@ -368,7 +368,7 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
     | scale | tuple of float | (10.0, 20.0) | N, N m | residual bound per joint |
     | gamma | float or None | None | SI | adaptation gain of a named adaptive base (default 100) |
     | alpha | float or None | None | 1 | initial-estimate scale of every row; None: each row's ``context.theta_hat0`` |
-    | observation | str | "full" | - | ``"full"`` (26), ``"invariant"`` or ``"turning"`` (21, no clock, sigma-signed) |
+    | observation | str | "full" | - | ``"full"`` (26) or ``INVARIANT_OBSERVATIONS`` (21, no clock, sigma-signed) |
     | history | int | 0 | samples | memory of the last ``history`` samples, as ResidualAction's (its "Memory") |
     | context | Context or list | Context() | - | one task for every row, or one per row |
     | context_space | ContextSpace, sampler or list | None | - | draw each row's context at each of its resets |
@@ -431,7 +431,8 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
         self._is_sosmc = isinstance(ctrl, AdaptiveSOSMC)
         self._has_e = isinstance(ctrl, (AdaptiveSOSMC, Kelly))
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        names = INVARIANT_OBS_NAMES if self._invariant else RESIDUAL_OBS_NAMES
+        names = residual_obs_names(observation)
+        self._s_scale = s_scale(observation)
         self._n_base = len(names)
         self._hist_index = history_index(names)
         self.obs_names = names + history_names(names, self.history)
@@ -517,7 +518,7 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
         feat[:, :N_OBS] = o[:, :N_OBS] / OBS_SCALE
         feat[:, N_OBS : N_OBS + 2] = self._u_base[sl] / U_SCALE
         st, dg = self._state[sl], self._diag[sl]
-        feat[:, N_OBS + 2 : N_OBS + 4] = st[:, S_S : S_S + 2] / S_SCALE if self._is_sosmc else 0.0
+        feat[:, N_OBS + 2 : N_OBS + 4] = st[:, S_S : S_S + 2] / self._s_scale if self._is_sosmc else 0.0
         feat[:, N_OBS + 4 : N_OBS + 6] = dg[:, D_E : D_E + 2] / S_DOT_SCALE if self._has_e else 0.0
         feat[:, N_OBS + 6 : N_OBS + 9] = (st[:, S_THETA_HAT : S_THETA_HAT + N_THETA] / _THETA_NOM - 1.0) / THETA_SCALE
         _phase_into(feat[:, N_OBS + 9 :], self.venv.t[sl], self._omega[sl], self._n_steps[sl], self._Ts[sl])

@@ -71,10 +71,17 @@ N_RESIDUAL_OBS = len(RESIDUAL_OBS_NAMES)
 #: Residual observations selectable by name (``observation=``): ``"full"`` (the default: the 26 features of
 #: :data:`RESIDUAL_OBS_NAMES`), ``"invariant"`` (the 21 of :data:`INVARIANT_OBS_NAMES`: no episode clock, no
 #: absolute angle, the phi-channels signed by ``sigma = sign(phi_dot_d)``, :func:`path_sense`) or ``"turning"``
-#: (the same 21 features signed by the reference path's turning sense instead, :func:`turning_sense`).
-RESIDUAL_OBSERVATIONS = ("full", "invariant", "turning")
-#: The residual observations of the 21 invariant features (they differ in their ``sigma`` only).
-INVARIANT_OBSERVATIONS = ("invariant", "turning")
+#: (the same 21 features signed by the reference path's turning sense instead, :func:`turning_sense`) or
+#: ``"turning_wide"`` (the turning one with the sliding variables ``s`` scaled :data:`WIDE_S_FACTOR` times wider).
+RESIDUAL_OBSERVATIONS = ("full", "invariant", "turning", "turning_wide")
+#: The residual observations of the 21 invariant features (they differ in their ``sigma`` and ``s`` scale only).
+INVARIANT_OBSERVATIONS = ("invariant", "turning", "turning_wide")
+#: ``"turning_wide"`` divides ``s`` by this many times :data:`S_SCALE` (3e-3 m, 5e-3 rad): with an agent in the
+#: loop ``s`` settles at offsets of several mm (it integrates the tracking error: ``s_dot = qbar_dot + K_d qbar
+#: + K_p z - Lambda s`` with ``z`` the integral of ``qbar``), where the 3e-4 m scale clips it at ``OBS_CLIP``.
+WIDE_S_FACTOR = 10.0
+#: The divisors of ``s`` in ``"turning_wide"`` [m, rad] (``WIDE_S_FACTOR * S_SCALE``, written out as its names).
+S_SCALE_WIDE = np.array([3e-3, 5e-3])
 
 # The full observation's features the invariant one keeps (in the same order), and which of them are
 # phi-channels (odd under the mirror phi -> -phi, multiplied by sigma).
@@ -90,6 +97,11 @@ INVARIANT_OBS_NAMES = tuple(
     for i in INVARIANT_OBS_INDEX
 )
 N_INVARIANT_OBS = len(INVARIANT_OBS_NAMES)
+#: Names of the ``"turning_wide"`` observation's features: :data:`INVARIANT_OBS_NAMES` with the ``s`` scales
+#: :data:`WIDE_S_FACTOR` times wider.
+TURNING_WIDE_OBS_NAMES = tuple(
+    n.replace("s_r/3e-4", "s_r/3e-3").replace("s_phi/5e-4", "s_phi/5e-3") for n in INVARIANT_OBS_NAMES
+)
 _INV_INDEX = np.array(INVARIANT_OBS_INDEX)
 _INV_PHI = np.array([n.startswith("sigma_") for n in INVARIANT_OBS_NAMES])
 
@@ -99,6 +111,21 @@ def check_residual_observation(observation: str) -> str:
     if not isinstance(observation, str) or observation not in RESIDUAL_OBSERVATIONS:
         raise SosmcError(f"Unknown residual observation {observation!r}. Available: {list(RESIDUAL_OBSERVATIONS)}")
     return observation
+
+
+def residual_obs_names(observation: str) -> tuple[str, ...]:
+    """The feature names of a residual observation kind (:data:`RESIDUAL_OBSERVATIONS`), without memory."""
+    check_residual_observation(observation)
+    if observation == "full":
+        return RESIDUAL_OBS_NAMES
+    return TURNING_WIDE_OBS_NAMES if observation == "turning_wide" else INVARIANT_OBS_NAMES
+
+
+def s_scale(observation: str) -> np.ndarray:
+    """The divisors of ``s`` [m, rad] in a residual observation kind: :data:`S_SCALE`, or :data:`S_SCALE_WIDE`
+    for ``"turning_wide"`` (read-only: not to be changed in place)."""
+    check_residual_observation(observation)
+    return S_SCALE_WIDE if observation == "turning_wide" else _S_SCALE
 
 
 def path_sense(phi_dot_d: np.ndarray | float) -> np.ndarray:
@@ -154,10 +181,10 @@ def turning_sense(obs: np.ndarray) -> np.ndarray:
 def observation_sense(observation: str, obs: np.ndarray) -> np.ndarray:
     """``sigma`` of an invariant residual observation kind (:data:`INVARIANT_OBSERVATIONS`) for RTRobot
     observations ``obs`` (shape ``(..., 14)``): :func:`path_sense` for ``"invariant"``, :func:`turning_sense`
-    for ``"turning"``; shape ``obs.shape[:-1]``."""
+    for ``"turning"`` and ``"turning_wide"``; shape ``obs.shape[:-1]``."""
     if observation == "invariant":
         return path_sense(np.asarray(obs, dtype=np.float64)[..., _O_PHI_DOT_D])
-    if observation == "turning":
+    if observation in ("turning", "turning_wide"):
         return turning_sense(obs)
     raise SosmcError(f"observation {observation!r} has no sigma. Available: {list(INVARIANT_OBSERVATIONS)}")
 
@@ -182,9 +209,14 @@ def check_history(history: Any) -> int:
 
 def history_index(obs_names: Sequence[str]) -> np.ndarray:
     """Indices into a residual observation (``obs_names``: full or invariant) of :data:`HISTORY_CHANNELS`
-    (in the invariant one the angular channels are the ``sigma_``-signed ones)."""
-    names = list(obs_names)
-    return np.array([names.index(n) if n in names else names.index("sigma_" + n) for n in HISTORY_CHANNELS])
+    (in the invariant one the angular channels are the ``sigma_``-signed ones; a channel is matched by its name
+    before the ``/``, so that ``"turning_wide"``'s ``s_r/3e-3`` is the channel ``s_r/3e-4``)."""
+    quantity = [n.split("/")[0] for n in obs_names]
+    out = []
+    for n in HISTORY_CHANNELS:
+        q = n.split("/")[0]
+        out.append(quantity.index(q) if q in quantity else quantity.index("sigma_" + q))
+    return np.array(out)
 
 
 def history_names(obs_names: Sequence[str], history: int) -> tuple[str, ...]:
@@ -332,6 +364,10 @@ class ResidualAction(gym.Wrapper):
     ``observation="turning"``: the same 21 features and signed action with ``sigma_k`` the sign of the reference
     path's curvature (:func:`turning_sense`), which has the same two symmetries and is constant along any circle.
 
+    ``observation="turning_wide"``: the turning observation with ``s`` divided by 3e-3 m and 5e-3 rad
+    (:data:`WIDE_S_FACTOR` times :data:`S_SCALE`; names in :data:`TURNING_WIDE_OBS_NAMES`), so that the offsets
+    ``s`` settles at with an agent in the loop (several mm) are not clipped.
+
     ## Arguments
 
     | Parameter | Type | Default | Unit | Description |
@@ -339,7 +375,7 @@ class ResidualAction(gym.Wrapper):
     | env | gym.Env | - | - | an RTRobot env (possibly wrapped) |
     | base | str or ReferenceController | "sosmc" | - | base controller: a name in ``BASE_CONTROLLERS`` or an instance |
     | scale | tuple of float | (10.0, 20.0) | N, N m | residual bound per joint |
-    | observation | str | "full" | - | ``"full"`` (26), ``"invariant"`` or ``"turning"`` (21, sigma-signed action) |
+    | observation | str | "full" | - | ``"full"`` (26) or ``INVARIANT_OBSERVATIONS`` (21, sigma-signed action) |
     | history | int | 0 | samples | memory: the last ``history`` samples' channels appended (below) |
     | **base_kwargs | | | | constructor overrides of a named base (``gamma``, ``alpha``) |
 
@@ -380,7 +416,8 @@ class ResidualAction(gym.Wrapper):
         self.base_controller.bind_env(self._rt)
         self._u_max = np.asarray(self._rt.u_max)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        names = INVARIANT_OBS_NAMES if self._invariant else RESIDUAL_OBS_NAMES
+        names = residual_obs_names(observation)
+        self._s_scale = s_scale(observation)
         self._n_base = len(names)
         self._hist_index = history_index(names)
         self.obs_names = names + history_names(names, self.history)
@@ -418,7 +455,7 @@ class ResidualAction(gym.Wrapper):
         feat = np.concatenate([
             np.asarray(obs, dtype=np.float64)[:N_OBS] / _OBS_SCALE,
             self._u_base / _U_SCALE,
-            s / _S_SCALE,
+            s / self._s_scale,
             s_dot / _S_DOT_SCALE,
             (ctrl.theta_hat / self._theta_nom - 1.0) / _THETA_SCALE,
             [np.sin(self._omega * t), np.cos(self._omega * t), t / (rt.n_steps * rt.Ts)],

@@ -93,7 +93,7 @@ OBSERVATION_KINDS = ("scaled", "raw")
 #: ``"invariant"`` or ``"turning"`` (21, no episode clock; :class:`~sosmc_gym.envs.wrappers.ResidualAction`'s
 #: ``observation``). The same names as :data:`sosmc_gym.envs.wrappers.RESIDUAL_OBSERVATIONS`
 #: (``tests/test_invariant_obs.py``).
-RESIDUAL_OBSERVATION_KINDS = ("full", "invariant", "turning")
+RESIDUAL_OBSERVATION_KINDS = ("full", "invariant", "turning", "turning_wide")
 
 #: Keys every agent metadata file must have.
 REQUIRED_METADATA_KEYS = ("algo", "wrappers")
