@@ -188,7 +188,8 @@ def test_the_wide_turning_features_are_the_turning_ones_with_s_ten_times_wider()
     rest = [i for i in range(N_INVARIANT_OBS) if i not in s_idx]
     np.testing.assert_array_equal(wide[:, rest], turn[:, rest])
     inside = np.abs(turn[:, s_idx]) < 10.0  # turning's s not clipped there
-    assert inside.any() and (~inside).any()  # SOSMC alone: s passes 3e-4 m or 5e-4 rad in the start transient
+    assert inside.any()
+    assert (~inside).any()  # SOSMC alone: s passes 3e-4 m or 5e-4 rad in the start transient
     np.testing.assert_allclose(wide[:, s_idx][inside] * WIDE_S_FACTOR, turn[:, s_idx][inside], rtol=1e-6)
     assert (np.abs(wide[:, s_idx][~inside]) >= 1.0 - 1e-6).all()
     assert residual_obs_names("turning_wide") == TURNING_WIDE_OBS_NAMES
