@@ -108,8 +108,8 @@ def resolve_trajectory(spec: Any) -> Any:
 def wrappers_spec(residual: str, scale: tuple[float, float], gamma: float,
                   observation: str = "full", history: int = 0) -> dict[str, Any]:
     """The metadata ``"wrappers"`` entry of a task (``observation``: the residual observation, ``"full"``,
-    ``"invariant"`` or ``"turning"``, :class:`sosmc_gym.envs.wrappers.ResidualAction`; recorded only when not the
-    full one; ``history``: the samples of memory appended to it, recorded only when not 0)."""
+    ``"invariant"``, ``"turning"`` or ``"turning_wide"``, :class:`sosmc_gym.envs.wrappers.ResidualAction`; recorded
+    only when not the full one; ``history``: the samples of memory appended to it, recorded only when not 0)."""
     if residual == "none":
         if observation != "full":
             raise SosmcError(f"--observation {observation} is a residual observation: not with --residual none")

@@ -90,7 +90,8 @@ SB3_CONTRIB_MISSING = "loading a RecurrentPPO agent needs sb3-contrib: pip insta
 OBSERVATION_KINDS = ("scaled", "raw")
 
 #: Observations a residual agent may act on (``wrappers.observation``): ``"full"`` (the default, 26 features)
-#: ``"invariant"`` or ``"turning"`` (21, no episode clock; :class:`~sosmc_gym.envs.wrappers.ResidualAction`'s
+#: ``"invariant"``, ``"turning"`` or ``"turning_wide"`` (21, no episode clock;
+#: :class:`~sosmc_gym.envs.wrappers.ResidualAction`'s
 #: ``observation``). The same names as :data:`sosmc_gym.envs.wrappers.RESIDUAL_OBSERVATIONS`
 #: (``tests/test_invariant_obs.py``).
 RESIDUAL_OBSERVATION_KINDS = ("full", "invariant", "turning", "turning_wide")
@@ -153,8 +154,9 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
         An RTRobot environment (possibly wrapped already).
     wrappers : dict
         ``{"residual": {"base": name, "base_kwargs": {...}, "scale": [N, N m]}}`` for a residual
-        agent (with ``"observation": "invariant"`` or ``"turning"`` beside ``"residual"``: the invariant residual
-        observation, :class:`ResidualAction`'s ``observation``; absent: ``"full"``; and ``"history": K``:
+        agent (with ``"observation"`` one of :data:`~sosmc_gym.envs.wrappers.INVARIANT_OBSERVATIONS` beside
+        ``"residual"``: the invariant residual observation, :class:`ResidualAction`'s ``observation``; absent:
+        ``"full"``; and ``"history": K``:
         the memory of the last K samples appended, :class:`ResidualAction`'s ``history``; absent: 0), or
         ``{"residual": None}`` for a direct agent (then :class:`ScaledObservation`);
         ``{"residual": None, "observation": "raw"}`` for a direct agent on the env's own
@@ -198,8 +200,8 @@ def wrap_for_task(env: gym.Env, wrappers: dict[str, Any], base_alpha: float | No
 
 
 def residual_observation(wrappers: dict[str, Any]) -> str | None:
-    """The residual observation of a metadata ``"wrappers"`` entry: ``"full"`` (absent), ``"invariant"`` or
-    ``"turning"``; None for a direct agent."""
+    """The residual observation of a metadata ``"wrappers"`` entry: ``"full"`` (absent) or one of
+    :data:`RESIDUAL_OBSERVATION_KINDS`; None for a direct agent."""
     if wrappers.get("residual") is None:
         return None
     return str(wrappers.get("observation", "full"))

@@ -204,7 +204,7 @@ def agent_vector_env(agent: Any, contexts: Sequence[Context]) -> Any:
     a residual agent with a
     named base whose ``base_kwargs`` set at most ``gamma``, ``alpha`` and ``theta_hat0``:
     :class:`~sosmc_gym.envs.residual_vec.RTRobotResidualVectorEnv` on the agent's residual observation
-    (``wrappers.observation``: ``"full"``, ``"invariant"`` or ``"turning"``) with each row's base started from its
+    (``wrappers.observation``: ``"full"`` or an invariant one) with each row's base started from its
     context's ``theta_hat0`` (as the leaderboard starts a residual agent's base on each task).
     """
     from ...envs.residual_vec import RTRobotResidualVectorEnv, RTRobotScaledVectorEnv
