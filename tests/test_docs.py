@@ -188,10 +188,11 @@ def test_spec_page_is_the_projects_specification() -> None:
     assert sections in page, "docs/spec.md differs from shared/SPEC.md: copy its sections again"
 
 
-@pytest.mark.parametrize("stem", ["memory_designs", "reward_designs", "turning_designs", "schedule_designs"])
+@pytest.mark.parametrize("stem", ["memory_designs", "reward_designs", "turning_designs", "schedule_designs",
+                                  "wide_designs"])
 def test_the_design_tables_of_docs_rl_are_the_benchmark_output(stem):
-    """docs/rl.md's memory, reward, turning and schedule tables are, row for row, what ``benchmarks/memory_designs.py``
-    wrote."""
+    """docs/rl.md's memory, reward, turning, schedule and wide tables are, row for row, what
+    ``benchmarks/memory_designs.py`` wrote."""
     out, page = ROOT / "benchmarks" / f"{stem}.md", ROOT / "docs" / "rl.md"
     if not (out.is_file() and page.is_file()):
         pytest.skip("not a source checkout")

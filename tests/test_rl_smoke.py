@@ -202,7 +202,7 @@ def test_shipped_agents_load_and_evaluate():
         pytest.skip("no shipped agents in baselines/pretrained/")
     ref = evaluate(AdaptiveSOSMC(gamma=100))
     for path in paths:
-        assert path.stat().st_size < 1_000_000, path  # small MLP policies
+        assert path.stat().st_size < 2_000_000, path  # MLP policies: 256 x 256 with its Adam state is 1.8 MB
         agent = load_agent(path.stem)  # by its bare name: the shipped, hash-checked file
         meta = agent.metadata
         # "python -m baselines.train" is the same module before the package layout of commit "layout by

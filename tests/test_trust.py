@@ -25,7 +25,8 @@ from sosmc_gym.errors import SosmcError
 from sosmc_gym.policies import agents
 from sosmc_gym.policies.ilc import ILCPolicy
 
-SHIPPED_AGENTS = ["ppo_residual_sosmc_suite2_turning", "recurrent_ppo_residual_sosmc_suite2_inv"]
+SHIPPED_AGENTS = ["ppo_residual_sosmc_suite2_turning", "ppo_residual_sosmc_suite2_turning_wide",
+                  "recurrent_ppo_residual_sosmc_suite2_inv"]
 REAL_DIR = agents.PRETRAINED_DIR
 
 
