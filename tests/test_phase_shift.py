@@ -5,9 +5,9 @@ another point: a policy that learned a feedforward of the clock (the nominal-tra
 its rms_r grows 7x there) breaks, a feedback policy does not. SOSMC gamma = 100 alone moves by 75 % in rms_r
 (the start transient differs), so the bound below says the agent compensates what its base controller does not.
 The agents' numbers pass through torch inference: the bound (25 %) sits far from the measured changes
-(``ppo_residual_sosmc_suite2_turning``: +9 % rms_r, -9 % rms_phi; ``recurrent_ppo_residual_sosmc_suite2_inv``:
--12 % / +9 %; benchmarks/phase_shift.out.txt) and from torch's cross-CPU spread of their nominal RMS (at most
-1.3e-5 relative, benchmarks/torch_reproducibility.out.txt).
+(``ppo_residual_sosmc_suite2_turning``: +9 % rms_r, -9 % rms_phi; ``ppo_residual_sosmc_suite2_turning_wide``:
+-5 % / -16 %; ``recurrent_ppo_residual_sosmc_suite2_inv``: -12 % / +9 %; benchmarks/phase_shift.out.txt) and from
+torch's cross-CPU spread of their nominal RMS (at most 1.9e-5 relative, benchmarks/torch_reproducibility.out.txt).
 """
 
 from __future__ import annotations

@@ -32,8 +32,9 @@ from sosmc_gym.policies.agents import LoadedAgent, list_shipped_agents, load_age
 TORCH_CROSS_CPU_RTOL = 5e-3
 #: Agents whose nominal loop amplifies the kernels' differences more (a tolerance that keeps the factor of 20 over
 #: the measured spread); none now. benchmarks/torch_reproducibility.out.txt measured the nominal spread of
-#: ppo_residual_sosmc_suite2_turning at 1.3e-5 (rms_r) / 4.6e-6 (rms_phi) and of
-#: recurrent_ppo_residual_sosmc_suite2_inv at 2.2e-6 / 2.4e-6: the default tolerance for both.
+#: ppo_residual_sosmc_suite2_turning at 1.3e-5 (rms_r) / 4.6e-6 (rms_phi), of
+#: ppo_residual_sosmc_suite2_turning_wide at 6.6e-7 / 1.9e-5 and of recurrent_ppo_residual_sosmc_suite2_inv at
+#: 2.2e-6 / 2.4e-6: the default tolerance for all three.
 AGENT_NOMINAL_RTOL: dict[str, float] = {}
 
 
