@@ -35,7 +35,7 @@ import numpy as np
 
 from sosmc_gym import AdaptiveSOSMC, Context, evaluate
 from sosmc_gym.envs.env import OBS_NAMES, RTRobotEnv
-from sosmc_gym.envs.wrappers import INVARIANT_OBS_NAMES, RESIDUAL_OBS_NAMES
+from sosmc_gym.envs.wrappers import residual_obs_names
 
 STARTS = (0.0, math.pi / 2)
 
@@ -47,7 +47,7 @@ class EstimateInputs:
 
     def __init__(self, agent: Any, hold: bool) -> None:
         self.agent, self.hold = agent, hold
-        names = RESIDUAL_OBS_NAMES if agent.wrappers.get("observation", "full") == "full" else INVARIANT_OBS_NAMES
+        names = residual_obs_names(agent.wrappers.get("observation", "full"))
         self.index = [i for i, n in enumerate(names) if n.startswith("theta_hat")]
         #: The estimate features' scale: ``theta_hat*_rel/0.2`` is the relative deviation divided by 0.2.
         self.scale = np.array([float(names[i].split("/")[1]) for i in self.index])

@@ -122,10 +122,10 @@ def residual_obs_names(observation: str) -> tuple[str, ...]:
 
 
 def s_scale(observation: str) -> np.ndarray:
-    """The divisors of ``s`` [m, rad] in a residual observation kind: :data:`S_SCALE`, or :data:`S_SCALE_WIDE`
-    for ``"turning_wide"`` (read-only: not to be changed in place)."""
+    """The divisors of ``s`` [m, rad] in a residual observation kind (a copy): :data:`S_SCALE`, or
+    :data:`S_SCALE_WIDE` for ``"turning_wide"``."""
     check_residual_observation(observation)
-    return S_SCALE_WIDE if observation == "turning_wide" else _S_SCALE
+    return (S_SCALE_WIDE if observation == "turning_wide" else _S_SCALE).copy()
 
 
 def path_sense(phi_dot_d: np.ndarray | float) -> np.ndarray:
