@@ -35,7 +35,7 @@ import numpy as np
 
 from sosmc_gym import AdaptiveSOSMC, Context, evaluate
 from sosmc_gym.envs.env import OBS_NAMES, RTRobotEnv
-from sosmc_gym.envs.wrappers import residual_obs_names
+from sosmc_gym.envs.wrappers import THETA_SCALE, residual_obs_names
 
 STARTS = (0.0, math.pi / 2)
 
@@ -49,8 +49,6 @@ class EstimateInputs:
         self.agent, self.hold = agent, hold
         names = residual_obs_names(agent.wrappers.get("observation", "full"))
         self.index = [i for i, n in enumerate(names) if n.startswith("theta_hat")]
-        #: The estimate features' scale: ``theta_hat*_rel/0.2`` is the relative deviation divided by 0.2.
-        self.scale = np.array([float(names[i].split("/")[1]) for i in self.index])
         self.last = np.zeros(len(self.index))
 
     def wrap_env(self, env: Any) -> Any:
@@ -59,7 +57,7 @@ class EstimateInputs:
     def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:  # fmt: skip
         seen = np.array(obs, copy=True)
-        self.last = seen[..., self.index] * self.scale
+        self.last = seen[..., self.index] * THETA_SCALE  # the features are the relative deviation / THETA_SCALE
         if self.hold:
             seen[..., self.index] = 0.0
         return self.agent.predict(seen, state=state, episode_start=episode_start, deterministic=deterministic)
