@@ -4,13 +4,15 @@
 ``final.json`` (its ``eval_history``: every ``--eval-freq`` evaluation on suite 2.0's validation set) and writes
 ``OUT.csv`` (run, label, timesteps, n_failed, iqm_ratio, nominal rms_r, rms_phi) and ``OUT.png`` (the IQM of rho
 per run against the training steps; a run's label is its folder name, its colour its design's: the name
-without a trailing ``_s<seed>``).
+without a trailing ``_s<seed>``). Existing output files are refused (``--force`` replaces them); both are written
+atomically.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import re
 import sys
@@ -42,18 +44,29 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", type=Path)
     p.add_argument("--out", type=Path, required=True, help="output stem (OUT.csv, OUT.png)")
+    p.add_argument("--force", action="store_true", help="replace existing output files")
     args = p.parse_args(argv)
+    targets = [args.out.with_suffix(s) for s in (".csv", ".png")]
+    taken = [str(t) for t in targets if t.exists()]
+    if taken and not args.force:
+        p.error(f"output exists (use --force to replace): {', '.join(taken)}")
+    missing = [str(d) for d in args.runs if not (d / "final.json").is_file()]
+    if missing:
+        p.error(f"not a finished run (no final.json): {', '.join(missing)}")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     all_rows = [r for d in args.runs for r in curves(d)]
+    from sosmc_gym.files import atomic_write
+
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    with open(args.out.with_suffix(".csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(all_rows[0]))
-        w.writeheader()
-        w.writerows(all_rows)
+    text = io.StringIO()
+    w = csv.DictWriter(text, fieldnames=list(all_rows[0]))
+    w.writeheader()
+    w.writerows(all_rows)
+    atomic_write(targets[0], text.getvalue())
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     # one colour per design (the folder name without its "_sN" seed suffix), one line style per seed of it
     designs = list(dict.fromkeys(design_of(d.name) for d in args.runs))
@@ -71,8 +84,11 @@ def main(argv: list[str] | None = None) -> int:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(args.out.with_suffix(".png"), dpi=120)
-    print(f"wrote {args.out.with_suffix('.csv')} and {args.out.with_suffix('.png')} ({len(all_rows)} evaluations)")
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=120)
+    plt.close(fig)
+    atomic_write(targets[1], png.getvalue())
+    print(f"wrote {targets[0]} and {targets[1]} ({len(all_rows)} evaluations)")
     return 0
 
 
