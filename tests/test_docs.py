@@ -189,9 +189,9 @@ def test_spec_page_is_the_projects_specification() -> None:
 
 
 @pytest.mark.parametrize("stem", ["memory_designs", "reward_designs", "turning_designs", "schedule_designs",
-                                  "wide_designs"])
+                                  "wide_designs", "wide_memory_designs"])
 def test_the_design_tables_of_docs_rl_are_the_benchmark_output(stem):
-    """docs/rl.md's memory, reward, turning, schedule and wide tables are, row for row, what
+    """docs/rl.md's memory, reward, turning, schedule, wide and wide-memory tables are, row for row, what
     ``benchmarks/memory_designs.py`` wrote."""
     out, page = ROOT / "benchmarks" / f"{stem}.md", ROOT / "docs" / "rl.md"
     if not (out.is_file() and page.is_file()):
