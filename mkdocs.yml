@@ -9,6 +9,8 @@ exclude_docs: |
 
 theme:
   name: material
+  # no Google Fonts: the system fonts, so that the site works offline (tests/test_docs_offline.py)
+  font: false
   features:
     - navigation.sections
     - navigation.top
@@ -27,9 +29,11 @@ markdown_extensions:
   - pymdownx.arithmatex:
       generic: true
 
+# MathJax 3.2.2 (Apache-2.0, docs/javascripts/mathjax/LICENSE) vendored from the npm package: its tex-svg.js is
+# self-contained (fonts as SVG paths), so the formulas render offline; the configuration comes first
 extra_javascript:
   - javascripts/mathjax.js
-  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+  - javascripts/mathjax/tex-svg.js
 
 validation:
   omitted_files: warn
