@@ -36,22 +36,23 @@ def _register(env_id: str, **kwargs: object) -> None:
 # Every id: the default reward (RTRobotEnv, Rewards): the log tracking reward -log(1 + c), capped at its value at
 # the divergence threshold, with divergence charged that cap for every remaining step (reward="quadratic",
 # divergence_penalty=False give the former reward); the benchmark metric is the RMS, not the reward.
-# max_episode_steps: the default horizon (2 revolutions of the nominal circle, 400 samples). The env truncates
-# itself at its horizon, so gym.make's TimeLimit ends the same step; for a longer horizon pass
-# max_episode_steps=n_steps (or -1) to gym.make / gym.make_vec (the vector entry points refuse a shorter limit).
+# max_episode_steps=None: the entry points put the env in a ContextTimeLimit, a TimeLimit at the horizon of the
+# env's own context (n_steps: 400 by default; it follows reset(options={"context": ...})), so that gym.make(id,
+# context=ctx) runs the whole horizon of any context and env.spec.max_episode_steps is that horizon; the env
+# truncates itself on the same step. An explicit max_episode_steps for gym.make is honoured (Gymnasium's TimeLimit
+# on top); gym.make_vec's vector entry points refuse one shorter than a row's horizon.
 # reward_threshold stays None: "solved" means an RMS goal (the leaderboard's rho < 1 against SOSMC gamma = 100),
 # and a return threshold would stand for it only loosely (the return mixes both errors through a log, and
 # depends on reward_length_scale and the reward option).
-_HORIZON = Context().n_steps  # 400
 _VEC = "sosmc_gym.envs.vector_env:make_vector_env"  # native batched env for gym.make_vec (RTRobotVectorEnv)
-_ENV = "sosmc_gym.envs.env:RTRobotEnv"
-_register("RTRobot-v0", entry_point=_ENV, vector_entry_point=_VEC, max_episode_steps=_HORIZON)  # robot with motors
-_register("RTRobotRigid-v0", entry_point=_ENV, vector_entry_point=_VEC, max_episode_steps=_HORIZON,
+_ENV = "sosmc_gym.envs.env:make_env"  # RTRobotEnv in a ContextTimeLimit
+_register("RTRobot-v0", entry_point=_ENV, vector_entry_point=_VEC, max_episode_steps=None)  # robot with motors
+_register("RTRobotRigid-v0", entry_point=_ENV, vector_entry_point=_VEC, max_episode_steps=None,
           kwargs={"rigid": True})  # no motor dynamics (f = u)
 # SOSMC gamma=100 in the loop, the agent adds a bounded residual
-_register("RTRobotResidual-v0", entry_point="sosmc_gym.envs.wrappers:make_residual_env",
+_register("RTRobotResidual-v0", entry_point="sosmc_gym.envs.wrappers:make_registered_residual_env",
           vector_entry_point="sosmc_gym.envs.residual_vec:make_residual_vector_env",  # batched residual env
-          max_episode_steps=_HORIZON)
+          max_episode_steps=None)
 
 __all__ = [
     "AdaptiveSOSMC",

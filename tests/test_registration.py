@@ -1,9 +1,10 @@
 """The registered ids: spec fields, the TimeLimit of gym.make, vector entry points, Gymnasium's checker.
 
-Every id sets ``max_episode_steps`` to the default horizon (2 revolutions of the nominal circle: 400 samples)
-and leaves ``reward_threshold`` None (the registration comment says why). The env truncates itself, so the
-``TimeLimit`` that ``gym.make`` adds must end no episode differently: these tests roll the same episodes
-through ``gym.make`` and through the bare classes and compare them step by step.
+Every id registers ``max_episode_steps=None``: its entry point puts the env in a ``ContextTimeLimit`` at the
+context's own horizon (2 revolutions of the nominal circle: 400 samples by default), and leaves
+``reward_threshold`` None (the registration comment says why). The env truncates itself, so that ``TimeLimit``
+must end no episode differently: these tests roll the same episodes through ``gym.make`` and through the bare
+classes and compare them step by step.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.wrappers import TimeAwareObservation, TimeLimit
 
 import sosmc_gym as sg
+from sosmc_gym.envs.env import ContextTimeLimit
 from sosmc_gym.envs.residual_vec import RTRobotResidualVectorEnv
 from sosmc_gym.envs.vector_env import RTRobotVectorEnv
 from sosmc_gym.envs.wrappers import make_residual_env
@@ -59,13 +61,18 @@ def _rollout(env, policy, seed: int = 0, limit: int = 2000):
 @pytest.mark.parametrize("env_id", IDS)
 def test_spec_fields(env_id):
     spec = gym.spec(env_id)
-    assert spec.max_episode_steps == Context().n_steps == 400
+    assert spec.max_episode_steps is None  # the limit is the context's (ContextTimeLimit), not a fixed number
     assert spec.reward_threshold is None
     assert spec.vector_entry_point is not None
     env = gym.make(env_id)
-    assert env.spec.max_episode_steps == 400
+    assert env.spec.max_episode_steps == Context().n_steps == 400
     assert env.unwrapped.n_steps == 400
-    assert isinstance(env, TimeLimit)
+    limits = []
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, TimeLimit):
+            limits.append(env)
+        env = env.env
+    assert [type(w) for w in limits] == [ContextTimeLimit]
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -89,15 +96,16 @@ def test_time_limit_changes_no_episode(env_id, diverge):
 
 
 def test_shorter_and_longer_horizons_through_gym_make():
-    """A shorter horizon ends first (the TimeLimit never binds); a longer one needs max_episode_steps (or -1)."""
+    """Shorter and longer horizons run to their end; an explicit max_episode_steps is honoured."""
     hold = _policy("RTRobot-v0", False)
     assert len(_rollout(gym.make("RTRobot-v0", n_revolutions=1.0), hold)) == 200
+    for limit in (600, -1, None):
+        hold = _policy("RTRobot-v0", False)
+        long = _rollout(gym.make("RTRobot-v0", n_revolutions=3.0, max_episode_steps=limit), hold)
+        assert len(long) == 600
+        assert long[-1][3]
     hold = _policy("RTRobot-v0", False)
-    long = _rollout(gym.make("RTRobot-v0", n_revolutions=3.0, max_episode_steps=600), hold)
-    assert len(long) == 600
-    assert long[-1][3]
-    hold = _policy("RTRobot-v0", False)
-    assert len(_rollout(gym.make("RTRobot-v0", n_revolutions=3.0, max_episode_steps=-1), hold)) == 600
+    assert len(_rollout(gym.make("RTRobot-v0", n_revolutions=3.0, max_episode_steps=250), hold)) == 250
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -135,12 +143,13 @@ def test_every_id_has_a_vector_entry_point(env_id):
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_vector_entry_point_limit(env_id):
-    """make_vec passes the registration's 400: a horizon up to it is fine, a longer one needs its own limit."""
+    """The registration passes no limit: any horizon runs; a given limit shorter than a row's horizon is refused."""
     short = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", n_revolutions=1.0)
     assert {c.n_steps for c in short.contexts} == {200}
     with pytest.raises(SosmcError, match=r"max_episode_steps=400 .* shorter than the env's own horizon n_steps=600"):
-        gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", n_revolutions=3.0)
-    for limit in (600, -1):
+        gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", n_revolutions=3.0,
+                     max_episode_steps=400)  # fmt: skip
+    for limit in (600, -1, None):
         envs = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", n_revolutions=3.0,
                             max_episode_steps=limit)  # fmt: skip
         assert {c.n_steps for c in envs.contexts} == {600}

@@ -9,6 +9,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.wrappers import TimeLimit
 
 from ..errors import SosmcError, check_finite, check_positive, check_real
 from ..sim.context import Context, JointMotor
@@ -165,11 +166,13 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
 
     - Termination: divergence (SPEC section 5): a non-finite state, ``|r_d - r| > 0.25 m`` or
       ``|phi_d - phi| > 1 rad``. Then ``info["diverged"] = True`` and the observation is finite.
-    - Truncation: after ``n_revolutions`` revolutions of the path (400 steps by default).
-      The environment truncates by itself; the registered ids also set ``max_episode_steps`` to the
-      default horizon (400), so ``gym.make``'s ``TimeLimit`` ends the same step. For a longer horizon
-      (``n_revolutions``, ``Ts`` or a path's period) pass ``max_episode_steps=n_steps`` (or -1: none) to
-      ``gym.make``, else its ``TimeLimit`` cuts the episode at 400.
+    - Truncation: after ``n_revolutions`` revolutions of the path (``n_steps``: 400 by default).
+      The environment truncates by itself. The registered ids put it in a :class:`ContextTimeLimit`, a
+      ``TimeLimit`` at the context's own ``n_steps`` (it follows a ``reset(options={"context": ...})``), so
+      ``gym.make(id, context=ctx)`` runs the whole horizon of any context, and ``env.spec.max_episode_steps``
+      is the horizon of the context it was made with (400 by default). An explicit
+      ``gym.make(id, max_episode_steps=m)`` adds Gymnasium's own ``TimeLimit`` at ``m`` on top, which cuts a
+      longer horizon at ``m``.
 
     ## Arguments
 
@@ -213,6 +216,8 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
       without changing any default result. Issue 17: the default reward became the capped log reward with
       the divergence penalty (``reward="quadratic", divergence_penalty=False`` is the former one), the
       registrations set ``max_episode_steps``; observations, dynamics and the metric are unchanged.
+      Issue 30: the registered limit follows the context's horizon (:class:`ContextTimeLimit`) instead of
+      a fixed 400, which cut longer horizons short without a metric.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 100}  # noqa: RUF012
@@ -655,6 +660,34 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
             n_rhs_evals=self._n_rhs_total,
             series=series,
         )
+
+
+class ContextTimeLimit(TimeLimit):
+    """A ``TimeLimit`` at the horizon of the wrapped env's context (``env.unwrapped.n_steps``).
+
+    The entry points of the registered ids wrap their env in it (:func:`make_env`): the env truncates itself
+    at its context's ``n_steps``, and this limit is the same number, read again at every reset (a
+    ``reset(options={"context": ...})`` may change it), so it ends no episode differently. It is there for
+    the spec readers: ``env.spec.max_episode_steps`` is the horizon of the context the env was made with
+    (Gymnasium's wrappers keep the spec they first read), and wrappers such as ``TimeAwareObservation`` find
+    their limit. The registrations themselves set ``max_episode_steps=None``, so
+    that ``gym.make`` adds no fixed ``TimeLimit`` of its own unless the user passes ``max_episode_steps``.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env, int(env.unwrapped.n_steps))
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+        out = super().reset(seed=seed, options=options)
+        self._max_episode_steps = int(self.env.unwrapped.n_steps)  # the horizon of this episode's context
+        self._cached_spec = None
+        return out
+
+
+def make_env(**kwargs: Any) -> ContextTimeLimit:
+    """The entry point of ``"RTRobot-v0"`` and ``"RTRobotRigid-v0"``: ``RTRobotEnv(**kwargs)`` in a
+    :class:`ContextTimeLimit` (the limit follows the context's horizon)."""
+    return ContextTimeLimit(RTRobotEnv(**kwargs))
 
 
 def reward_settings(

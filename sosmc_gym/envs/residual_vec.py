@@ -592,7 +592,7 @@ def _phase_into(out: np.ndarray, t: np.ndarray, omega: np.ndarray, n_steps: np.n
 def make_residual_vector_env(num_envs: int = 1, **kwargs: Any) -> RTRobotResidualVectorEnv:
     """``vector_entry_point`` of ``RTRobotResidual-v0``: ``RTRobotResidualVectorEnv(num_envs, **kwargs)``.
 
-    ``max_episode_steps`` (passed by :func:`gymnasium.make_vec`: the registration's, 400, unless given) must not
+    ``max_episode_steps`` (given to :func:`gymnasium.make_vec`; the registrations set none) must not
     be shorter than a row's horizon (:func:`~sosmc_gym.envs.vector_env.check_episode_limit`): the env truncates
     by itself.
     """

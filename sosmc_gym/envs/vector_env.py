@@ -657,7 +657,7 @@ def check_episode_limit(max_episode_steps: Any, contexts: Sequence[Context]) -> 
     longest = max(ctx.n_steps for ctx in contexts)
     if longest > max_episode_steps:
         raise SosmcError(
-            f"max_episode_steps={max_episode_steps} (the registration's unless given) is shorter than the env's own "
+            f"max_episode_steps={max_episode_steps} is shorter than the env's own "
             f"horizon n_steps={longest}; the env truncates itself: pass max_episode_steps={longest} (or -1)"
         )
 
@@ -665,7 +665,7 @@ def check_episode_limit(max_episode_steps: Any, contexts: Sequence[Context]) -> 
 def make_vector_env(num_envs: int = 1, **kwargs: Any) -> RTRobotVectorEnv:
     """``vector_entry_point`` of the registered ids: ``RTRobotVectorEnv(num_envs, **kwargs)``.
 
-    ``max_episode_steps`` (passed by :func:`gymnasium.make_vec`: the registration's, 400, unless given) must not
+    ``max_episode_steps`` (given to :func:`gymnasium.make_vec`; the registrations set none) must not
     be shorter than a row's horizon (:func:`check_episode_limit`): the env truncates by itself.
     """
     mes = kwargs.pop("max_episode_steps", None)

@@ -670,6 +670,14 @@ def make_residual_env(
                           **kw)  # fmt: skip
 
 
+def make_registered_residual_env(**kwargs: Any) -> gym.Wrapper:
+    """The entry point of ``"RTRobotResidual-v0"``: :func:`make_residual_env` in a
+    :class:`~sosmc_gym.envs.env.ContextTimeLimit` (the limit follows the context's horizon)."""
+    from .env import ContextTimeLimit
+
+    return ContextTimeLimit(make_residual_env(**kwargs))
+
+
 #: Names of the direct agent's observation (:class:`ScaledObservation`), in order (17 entries).
 SCALED_OBS_NAMES = (*RESIDUAL_OBS_NAMES[:N_OBS], "sin_phase", "cos_phase", "progress")
 
