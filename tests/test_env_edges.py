@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import sosmc_gym as sg
+from sosmc_gym.errors import SosmcError
 from sosmc_gym.sim.context import Context
 
 IDS = ("RTRobot-v0", "RTRobotRigid-v0", "RTRobotResidual-v0")
@@ -70,3 +71,69 @@ def test_an_explicit_max_episode_steps_is_honoured():
     envs = gym.make_vec("RTRobot-v0", num_envs=2, vectorization_mode="vector_entry_point",
                         context=LONG_CONTEXTS["Ts_5ms"])  # fmt: skip
     assert {c.n_steps for c in envs.contexts} == {800}  # the vector entry point takes the same input
+
+
+# --- bounded sizes --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("make", ["vector", "residual", "scaled", "sb3"])
+def test_num_envs_and_num_threads_are_bounded(make):
+    from sosmc_gym.envs.residual_vec import RTRobotResidualVectorEnv, RTRobotScaledVectorEnv
+    from sosmc_gym.envs.vector_env import MAX_NUM_ENVS, RTRobotVectorEnv, max_num_threads
+
+    if make == "sb3":
+        pytest.importorskip("stable_baselines3")
+        from sosmc_gym.envs.sb3_vec import make_sb3_vec_env as cls
+    else:
+        cls = {"vector": RTRobotVectorEnv, "residual": RTRobotResidualVectorEnv,
+               "scaled": RTRobotScaledVectorEnv}[make]  # fmt: skip
+    assert MAX_NUM_ENVS == 2**20
+    with pytest.raises(SosmcError, match=r"num_envs must be at most 1048576 .* got 1000000000"):
+        cls(num_envs=10**9)  # refused before any allocation (it used to allocate for minutes)
+    with pytest.raises(SosmcError, match=rf"num_threads must be at most {max_num_threads()} .* got 1000000"):
+        cls(num_envs=2, num_threads=10**6)
+    env = cls(num_envs=2, num_threads=max_num_threads())  # the bound itself is fine
+    env.close()
+
+
+def test_max_num_threads_is_the_cpu_count(monkeypatch):
+    import numba
+
+    from sosmc_gym.envs.vector_env import max_num_threads
+
+    monkeypatch.setattr("os.cpu_count", lambda: 3)
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 2)
+    assert max_num_threads() == 3
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 8)
+    assert max_num_threads() == 8
+
+
+# --- a non-finite row in a vector reset ---------------------------------------------------------------------
+@pytest.mark.parametrize("key", ["q0", "q_dot0"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_nan_row_in_a_vector_reset_is_named(key, bad):
+    from sosmc_gym.envs.residual_vec import RTRobotResidualVectorEnv
+    from sosmc_gym.envs.vector_env import RTRobotVectorEnv
+
+    for env in (RTRobotVectorEnv(num_envs=3), RTRobotResidualVectorEnv(num_envs=3)):
+        rows = np.zeros((3, 2)) if key == "q_dot0" else np.tile([0.75, 0.0], (3, 1))
+        rows[2, 1] = bad
+        with pytest.raises(SosmcError, match=rf"{key} row 2 must be finite .*{bad}") as exc:
+            env.reset(seed=0, options={key: rows})
+        assert "shape" not in str(exc.value)
+        with pytest.raises(SosmcError, match=rf"{key} must be 2 finite numbers .*{bad}"):
+            env.reset(seed=0, options={key: rows[2]})  # one row for every env
+        with pytest.raises(SosmcError, match="shape"):  # a wrong shape is still a shape error
+            env.reset(seed=0, options={key: np.zeros((2, 2))})
+
+
+def test_a_nan_row_of_a_plant_array_is_named():
+    from sosmc_gym.envs.vector_env import RTRobotVectorEnv
+    from sosmc_gym.sim.params import PlantParams
+
+    P = np.tile(PlantParams().as_array(), (3, 1))
+    P[1, 0] = np.nan
+    env = RTRobotVectorEnv(num_envs=3)
+    with pytest.raises(SosmcError, match=r"options\['plant'\] row 1 must be finite") as exc:
+        env.reset(seed=0, options={"plant": P})
+    assert "shape" not in str(exc.value)
+    with pytest.raises(SosmcError, match=r"^plant row 1 must be finite"):
+        RTRobotVectorEnv(num_envs=3, plant=P)

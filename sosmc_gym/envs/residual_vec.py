@@ -57,6 +57,7 @@ from .vector_env import (
     STEP_INFO_KEYS,
     RTRobotVectorEnv,
     check_episode_limit,
+    check_sizes,
     info_subset,
 )
 from .wrappers import (
@@ -117,6 +118,7 @@ class _TaskVectorEnv(VectorEnv):
     ) -> None:
         if "num_envs" in env_kwargs:
             raise TypeError("num_envs given twice")
+        check_sizes(num_envs, env_kwargs.get("num_threads", 1))  # before anything is allocated
         # the inner env autoresets nothing by itself in SameStep mode: this class resets the ended rows
         # (with their next contexts) exactly once, as a scalar env's reset does
         try:
@@ -363,7 +365,7 @@ class RTRobotResidualVectorEnv(_TaskVectorEnv):
 
     | Parameter | Type | Default | Unit | Description |
     |-----------|------|---------|------|-------------|
-    | num_envs | int | 1 | - | number of rows |
+    | num_envs | int | 1 | - | number of rows, at most ``MAX_NUM_ENVS`` (2**20, :mod:`~sosmc_gym.envs.vector_env`) |
     | base | str or ReferenceController | "sosmc" | - | a name of ``BASE_CONTROLLERS`` or an instance of those laws |
     | scale | tuple of float | (10.0, 20.0) | N, N m | residual bound per joint |
     | gamma | float or None | None | SI | adaptation gain of a named adaptive base (default 100) |

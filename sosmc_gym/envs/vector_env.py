@@ -84,6 +84,52 @@ ROW_ATTRS = ("trajectory", "Ts", "n_revolutions", "steps_per_revolution", "n_ste
 RESET_OPTIONS = ("context", "plant", "q0", "q_dot0", "reset_mask")
 #: Keys present on rows whose episode ended at this step.
 END_INFO_KEYS = ("rms_r", "rms_phi", "divergence_time", "reason", "episode_n_rhs_evals")
+#: The largest ``num_envs`` of the batched envs (2**20). A row takes about 3 kB (about 5 kB in the residual
+#: env; its generator, buffers and metric sums), so the largest batch holds some 3 to 5 GB; a larger one is
+#: refused before anything is allocated (a batch of 10**9 rows spent minutes allocating before a MemoryError).
+MAX_NUM_ENVS = 2**20
+
+
+def max_num_threads() -> int:
+    """The largest ``num_threads`` of the batched envs: the machine's CPU count (``os.cpu_count()``), or
+    numba's thread count (``NUMBA_NUM_THREADS``) when that is larger; more row blocks than threads gain nothing."""
+    import os
+
+    n = os.cpu_count() or 1
+    try:
+        import numba
+
+        n = max(n, int(numba.config.NUMBA_NUM_THREADS))
+    except ImportError:  # pragma: no cover - numba is a dependency
+        pass
+    return n
+
+
+def check_sizes(num_envs: Any, num_threads: Any = 1) -> tuple[int, int]:
+    """``num_envs`` and ``num_threads`` as ints, checked: ``1 <= num_envs <= MAX_NUM_ENVS`` and
+    ``1 <= num_threads <=`` :func:`max_num_threads`.
+
+    Raises
+    ------
+    SosmcError
+        Naming the argument, its value and the bound.
+    """
+    if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise SosmcError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    if num_envs > MAX_NUM_ENVS:
+        raise SosmcError(
+            f"num_envs must be at most {MAX_NUM_ENVS} (2**20; about 3 to 5 kB per row), got {num_envs}: "
+            "split the batch into several envs"
+        )
+    if isinstance(num_threads, (bool, np.bool_)) or not isinstance(num_threads, (int, np.integer)) or num_threads < 1:
+        raise SosmcError(f"num_threads must be an integer >= 1, got {num_threads!r}")
+    cap = max_num_threads()
+    if num_threads > cap:
+        raise SosmcError(
+            f"num_threads must be at most {cap} (this machine's CPU count, or NUMBA_NUM_THREADS if larger), "
+            f"got {num_threads}"
+        )
+    return int(num_envs), int(num_threads)
 
 
 class RTRobotVectorEnv(VectorEnv):
@@ -119,12 +165,12 @@ class RTRobotVectorEnv(VectorEnv):
 
     | Parameter | Type | Default | Unit | Description |
     |-----------|------|---------|------|-------------|
-    | num_envs | int | 1 | - | number of rows |
+    | num_envs | int | 1 | - | number of rows, at most :data:`MAX_NUM_ENVS` (2**20) |
     | context | Context or list | Context() | - | one task for every row, or one per row (any feature may differ) |
     | plant | PlantParams, list or ndarray | None | - | older form: one plant, one per row, or ``(num_envs, 26)`` rows |
     | rigid | bool or None | None | - | override every row's ``rigid`` |
     | autoreset_mode | str or AutoresetMode | "NextStep" | - | ``"NextStep"`` or ``"SameStep"`` |
-    | num_threads | int | 1 | - | integrate in that many row blocks on numba's threads (same results) |
+    | num_threads | int | 1 | - | row blocks integrated on numba's threads (same results), <= :func:`max_num_threads` |
 
     (rows of :meth:`PlantParams.as_array` for the array form), and every other keyword of
     :class:`~sosmc_gym.RTRobotEnv`: the older context keywords (``trajectory``, ``n_revolutions``, ``Ts``,
@@ -169,12 +215,7 @@ class RTRobotVectorEnv(VectorEnv):
         reward: str = "log",
         divergence_penalty: bool | float = True,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise SosmcError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        self.num_envs = int(num_envs)
-        if isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer)) or num_threads < 1:
-            raise SosmcError(f"num_threads must be an integer >= 1, got {num_threads!r}")
-        self.num_threads = int(num_threads)
+        self.num_envs, self.num_threads = check_sizes(num_envs, num_threads)
         try:
             mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else AutoresetMode(autoreset_mode)
         except ValueError:
@@ -312,11 +353,12 @@ class RTRobotVectorEnv(VectorEnv):
             P = real_array(name, plant, "PlantParams.as_array() rows")
             if P.shape == (N_PLANT_PARAMS,):
                 P = np.repeat(P[None, :], n, axis=0)
-            if P.shape != (n, N_PLANT_PARAMS) or not np.all(np.isfinite(P)):
+            if P.shape != (n, N_PLANT_PARAMS):
                 raise SosmcError(
                     f"{name} as an array must be finite with shape ({n}, {N_PLANT_PARAMS}) "
                     f"(PlantParams.as_array() rows), got shape {P.shape}"
                 )
+            check_finite_rows(name, P, "PlantParams.as_array() rows")
             unique, inverse = np.unique(P, axis=0, return_inverse=True)
             checked = []
             for j, row in enumerate(unique):  # each distinct row, checked as PlantParams checks it
@@ -628,12 +670,31 @@ def _row_setting(ctx: Context, name: str) -> Any:
 
 
 def _rows2(name: str, v: Any, n: int) -> np.ndarray:
-    a = real_array(name, v, "m, rad" if name == "q0" else "m/s, rad/s")
+    unit = "m, rad" if name == "q0" else "m/s, rad/s"
+    a = real_array(name, v, unit)
     if a.shape == (2,):
+        if not np.all(np.isfinite(a)):
+            raise SosmcError(f"{name} must be 2 finite numbers [{unit}], got {short_repr(v)}")
         a = np.repeat(a[None, :], n, axis=0)
-    if a.shape != (n, 2) or not np.all(np.isfinite(a)):
+    if a.shape != (n, 2):
         raise SosmcError(f"{name} must be 2 finite numbers or shape ({n}, 2), got shape {a.shape}")
+    check_finite_rows(name, a, unit)
     return a
+
+
+def check_finite_rows(name: str, a: np.ndarray, unit: str) -> None:
+    """Raise if a row of the 2-d array ``a`` holds a NaN or an infinity, naming the first such row and its values.
+
+    Raises
+    ------
+    SosmcError
+        ``"{name} row {i} must be finite [{unit}], got ..."``.
+    """
+    bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1))
+    if bad.size:
+        i = int(bad[0])
+        more = f" (and {bad.size - 1} more rows)" if bad.size > 1 else ""
+        raise SosmcError(f"{name} row {i} must be finite [{unit}], got {short_repr(a[i].tolist())}{more}")
 
 
 def check_episode_limit(max_episode_steps: Any, contexts: Sequence[Context]) -> None:
