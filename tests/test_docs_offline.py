@@ -5,8 +5,10 @@
 - MathJax is the vendored ``docs/javascripts/mathjax/tex-svg.js`` (MathJax 3.2.2, TeX input, SVG output with
   the fonts inside: one self-contained file), byte for byte the recorded file, with its Apache-2.0 licence
   beside it, loaded after its configuration ``docs/javascripts/mathjax.js``, which points MathJax nowhere else;
-- (slow) the built site: no page, stylesheet or local script loads anything from a URL with a host, and every
-  page with a formula loads the vendored MathJax.
+- (slow) the built site: no page or stylesheet loads anything from a URL with a host, and every page with a
+  formula loads the vendored MathJax;
+- (slow, where Chromium is installed) served on 127.0.0.1 to headless Chromium, every page with formulas has them
+  all typeset (one ``mjx-container`` per ``arithmatex`` element, no ``merror``) and logs no script error.
 
 The checks skip outside a source checkout (no ``mkdocs.yml``), as those of ``tests/test_docs.py``.
 """
@@ -17,9 +19,14 @@ import hashlib
 import importlib.util
 import os
 import re
+import shutil
 import subprocess
 import sys
+import tempfile
+import threading
+from functools import partial
 from html.parser import HTMLParser
+from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import pytest
@@ -140,27 +147,39 @@ def _mkdocs_available() -> bool:
     return all(importlib.util.find_spec(m) is not None for m in ("mkdocs", "material", "mkdocstrings_handlers"))
 
 
-@pytest.mark.slow
-@needs_docs
-@pytest.mark.skipif(not _mkdocs_available(), reason='mkdocs-material, mkdocstrings missing: pip install ".[docs]"')
-def test_built_site_loads_nothing_from_another_host(tmp_path):
-    site = tmp_path / "site"
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    """The site, built strictly into a temporary folder (once for this module's slow tests)."""
+    if not MKDOCS_YML.is_file():
+        pytest.skip("not a source checkout (no mkdocs.yml)")
+    if not _mkdocs_available():
+        pytest.skip('mkdocs-material, mkdocstrings missing: pip install ".[docs]"')
+    out = tmp_path_factory.mktemp("docs") / "site"
     proc = subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "--config-file", str(MKDOCS_YML),
-         "--site-dir", str(site)],
+         "--site-dir", str(out)],
         cwd=ROOT, env={**os.environ, "NO_MKDOCS_2_WARNING": "1"}, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, f"mkdocs build --strict failed:\n{proc.stderr[-4000:]}"
+    return out
+
+
+def _pages_with_math(site: Path) -> list[str]:
+    """The pages (relative paths) with a formula of ``pymdownx.arithmatex``."""
+    pages = site.rglob("*.html")
+    return sorted(str(p.relative_to(site)) for p in pages if 'class="arithmatex"' in p.read_text(encoding="utf-8"))
+
+
+@pytest.mark.slow
+def test_built_site_loads_nothing_from_another_host(site):
     external: dict[str, list[str]] = {}
-    with_math = []
+    with_math = _pages_with_math(site)
     for page in sorted(site.rglob("*.html")):
-        text = page.read_text(encoding="utf-8")
         loads = _Loads()
-        loads.feed(text)
+        loads.feed(page.read_text(encoding="utf-8"))
         name = str(page.relative_to(site))
         external.update({name: bad} if (bad := [u for u in loads.urls if is_external(u)]) else {})
-        if 'class="arithmatex"' in text:
-            with_math.append(name)
+        if name in with_math:
             assert any(s.endswith(MATHJAX) for s in loads.scripts), f"{name} has formulas but no {MATHJAX}"
     for sheet in sorted(site.rglob("*.css")):
         bad = [u for u in CSS_URL.findall(sheet.read_text(encoding="utf-8")) if is_external(u)]
@@ -168,3 +187,44 @@ def test_built_site_loads_nothing_from_another_host(tmp_path):
     assert not external, f"the built site loads from other hosts (it breaks offline): {external}"
     # the API reference typesets the docstrings' formulas (``.. math::``): the check above saw them
     assert "api/sim/index.html" in with_math, f"no formula on the API page of sosmc_gym.sim: {with_math}"
+
+
+def _chromium() -> str | None:
+    return next((path for name in ("chromium", "chromium-browser") if (path := shutil.which(name))), None)
+
+
+class _QuietHandler(SimpleHTTPRequestHandler):
+    def log_message(self, format: str, *args: object) -> None:
+        pass
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(_chromium() is None, reason="no chromium to render the site (apt-get install chromium)")
+def test_formulas_typeset_in_a_browser_without_script_errors(site):
+    server = ThreadingHTTPServer(("127.0.0.1", 0), partial(_QuietHandler, directory=str(site)))
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    pages = _pages_with_math(site)
+    assert pages, "no page of the site has a formula"
+    try:
+        for name in pages:
+            url = f"http://127.0.0.1:{server.server_address[1]}/{name.removesuffix('index.html')}"
+            with tempfile.TemporaryDirectory() as profile:
+                proc = subprocess.run(
+                    [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                     "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                     f"--user-data-dir={profile}", "--enable-logging=stderr", "--v=0",
+                     "--virtual-time-budget=8000", "--dump-dom", url],
+                    capture_output=True, text=True, timeout=300,
+                )  # fmt: skip
+            dom = proc.stdout
+            expected = dom.count('class="arithmatex"')
+            assert expected, f"{url}: Chromium returned no page with formulas (exit {proc.returncode})"
+            typeset = dom.count("<mjx-container")
+            assert typeset == expected, f"{url}: {typeset} of its {expected} formulas typeset by MathJax"
+            assert not re.search(r'<g\b[^>]*data-mml-node="merror"', dom), f"{url}: MathJax reports a TeX error"
+            errors = [line for line in proc.stderr.splitlines()
+                      if ":CONSOLE" in line and re.search(r"Uncaught|Error|Failed", line)]  # fmt: skip
+            assert not errors, f"{url}: script errors in the browser console: {errors}"
+    finally:
+        server.shutdown()
+        server.server_close()

@@ -5,11 +5,14 @@
 window.MathJax = {
   tex: {inlineMath: [["\\(", "\\)"]], displayMath: [["\\[", "\\]"]], processEscapes: true, processEnvironments: true},
   options: {ignoreHtmlClass: ".*|", processHtmlClass: "arithmatex"},
-  svg: {fontCache: "global"},
 };
+// On every page (MathJax typesets the first one itself when it starts): once MathJax has started, forget the
+// previous page's formulas and typeset this one. The SVG output's cache is clearFontCache (clearCache is CHTML's).
 document$.subscribe(() => {
-  MathJax.startup.output.clearCache();
-  MathJax.typesetClear();
-  MathJax.texReset();
-  MathJax.typesetPromise();
+  MathJax.startup.promise.then(() => {
+    MathJax.startup.output.clearFontCache();
+    MathJax.typesetClear();
+    MathJax.texReset();
+    return MathJax.typesetPromise();
+  });
 });
