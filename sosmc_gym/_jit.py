@@ -179,7 +179,8 @@ else:  # pragma: no cover
 # ---------------------------------------------------------------------------
 # the first-run compilation notice
 
-#: Printed on stderr once, before the first kernel compiles, when the kernels are not cached yet.
+#: Printed on stderr once, before the first kernel compiles, when the kernels are not cached yet; ``{dir}`` is
+#: :func:`kernel_cache_dirs` (the folders numba caches them in).
 COMPILE_NOTICE = "compiling the simulation kernels once, about 30 s (cached in {dir})"
 
 #: Set (to "1") once the notice was printed, so that the worker processes started after it stay quiet.
@@ -188,16 +189,72 @@ NOTICE_ENV = "SOSMC_GYM_COMPILE_NOTICE_SHOWN"
 _NOTICE_SHOWN = False
 
 
+def kernel_folders(root: str | None = None) -> list[str]:
+    """The folders of the package that hold numba kernels (``sim``, ``controllers``), the env's kernels first.
+
+    A folder counts when one of its ``.py`` files contains ``njit`` (this module excepted), as in
+    :func:`kernel_sources_fingerprint`.
+    """
+    root = root or _PACKAGE_DIR
+    found = set()
+    for folder, dirs, files in os.walk(root):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        for name in files:
+            path = os.path.join(folder, name)
+            if name.endswith(".py") and path != os.path.abspath(__file__):
+                with open(path, "rb") as f:
+                    if b"njit" in f.read():
+                        found.add(folder)
+                        break
+    sim = os.path.join(root, "sim")
+    return sorted(found, key=lambda d: (d != sim, d))
+
+
+def _numba_cache_path(py_file: str) -> str | None:
+    """The folder numba caches the kernels of ``py_file`` in: the first of numba's cache locators that takes it.
+
+    numba tries, in order, ``NUMBA_CACHE_DIR`` (as numba read it: ``numba.config.CACHE_DIR``), the
+    ``__pycache__`` beside the source when writable, and a user-wide folder (``~/.cache/numba/...``); each
+    locator creates its folder and checks that it can write there, as numba does when a kernel is decorated.
+    None without numba or with another numba layout.
+    """
+    if not HAVE_NUMBA:
+        return None
+    try:
+        from numba.core.caching import CacheImpl
+    except ImportError:  # pragma: no cover - another numba layout
+        return None
+    for cls in CacheImpl._locator_classes:
+        try:
+            locator = cls.from_function(_numba_cache_path, py_file)
+        except Exception:  # a locator that cannot look (numba's own search would fail there as well)
+            continue
+        if locator is not None:
+            return str(locator.get_cache_path())
+    return None  # pragma: no cover - numba finds no locator: it does not cache either
+
+
+def kernel_cache_dirs() -> list[str]:
+    """Where numba caches the package's kernels, one folder per :func:`kernel_folders` entry (the env's first).
+
+    ``NUMBA_CACHE_DIR`` (as numba read it at import) gives ``<it>/sim_<hash>`` and ``<it>/controllers_<hash>``;
+    otherwise the ``__pycache__`` beside each kernel module where it is writable, else numba's user-wide folder
+    (an installed package in a read-only site-packages). Found by numba's own cache locators.
+    """
+    out = []
+    for folder in kernel_folders():
+        path = _numba_cache_path(os.path.join(folder, "__init__.py"))
+        if path is not None and path not in out:
+            out.append(path)
+    if not out:  # pragma: no cover - without numba nothing is cached; name the in-tree folder
+        out.append(os.path.join(_PACKAGE_DIR, "sim", "__pycache__"))
+    return out
+
+
 def cache_dir() -> str:
-    """Where numba caches the kernels: ``NUMBA_CACHE_DIR`` if set, else the package's ``__pycache__``
-    (numba's default beside the source, used when writable) or numba's user-wide fallback."""
-    env = os.environ.get("NUMBA_CACHE_DIR", "")
-    if env:
-        return env
-    here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__")
-    if os.access(os.path.dirname(here), os.W_OK):
-        return here
-    return os.path.join(os.path.expanduser("~"), ".cache", "numba")  # pragma: no cover - a read-only install
+    """Where numba caches the env's kernels (``sim/``: the first of :func:`kernel_cache_dirs`); the compile
+    marker (:func:`compile_marker`) lives there too."""
+    return kernel_cache_dirs()[0]
 
 
 def _cpu_key() -> str:
@@ -265,7 +322,7 @@ def announce_compilation(stream: Any = None) -> bool:
     os.environ[NOTICE_ENV] = "1"  # inherited by the pool's workers: they stay quiet
     import sys
 
-    print(COMPILE_NOTICE.format(dir=cache_dir()), file=stream or sys.stderr, flush=True)
+    print(COMPILE_NOTICE.format(dir=" and ".join(kernel_cache_dirs())), file=stream or sys.stderr, flush=True)
     return True
 
 

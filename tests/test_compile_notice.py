@@ -33,10 +33,20 @@ def _run(cache, code: str = SNIPPET) -> subprocess.CompletedProcess:
                           check=False)  # fmt: skip
 
 
-def test_a_fresh_cache_announces_a_warm_one_does_not(tmp_path):
+def _cache_dirs(tmp_path, monkeypatch) -> list[str]:
+    """The folders numba caches the kernels in with ``NUMBA_CACHE_DIR=tmp_path`` (numba's config, as a child's)."""
+    import numba
+
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path))
+    dirs = _jit.kernel_cache_dirs()
+    assert all(d.startswith(str(tmp_path) + os.sep) for d in dirs)
+    return dirs
+
+
+def test_a_fresh_cache_announces_a_warm_one_does_not(tmp_path, monkeypatch):
     first = _run(tmp_path)
     assert first.returncode == 0, first.stderr
-    notice = _jit.COMPILE_NOTICE.format(dir=tmp_path)
+    notice = _jit.COMPILE_NOTICE.format(dir=" and ".join(_cache_dirs(tmp_path, monkeypatch)))
     assert first.stderr.count(notice) == 1  # once, on stderr
     assert notice not in first.stdout
     assert "ran" in first.stdout
@@ -50,17 +60,17 @@ def test_the_marker_silences_it(tmp_path):
     marked = _run(tmp_path, code)
     assert marked.returncode == 0, marked.stderr
     assert marked.stdout.strip() == "True", marked.stderr
-    assert any(p.name.startswith("sosmc_gym-kernels-") for p in tmp_path.iterdir())
+    assert any(p.name.startswith("sosmc_gym-kernels-") for p in tmp_path.rglob("*"))
     run = _run(tmp_path)  # compiles (a fresh numba cache), but this installation was warmed up here before
     assert run.returncode == 0, run.stderr
     assert "compiling the simulation kernels" not in run.stderr
 
 
 def test_the_marker_is_keyed_by_version_and_machine(tmp_path, monkeypatch):
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    dirs = _cache_dirs(tmp_path, monkeypatch)
     path = _jit.compile_marker()
     assert path is not None
-    assert os.path.dirname(path) == str(tmp_path)
+    assert os.path.dirname(path) == dirs[0]  # beside the env's kernels in numba's cache
     assert not _jit.kernels_cached()
     _jit.mark_compiled()
     assert _jit.kernels_cached()

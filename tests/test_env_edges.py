@@ -137,3 +137,48 @@ def test_a_nan_row_of_a_plant_array_is_named():
     assert "shape" not in str(exc.value)
     with pytest.raises(SosmcError, match=r"^plant row 1 must be finite"):
         RTRobotVectorEnv(num_envs=3, plant=P)
+
+
+# --- the compile notice names numba's own cache folders -----------------------------------------------------
+def _numba_locator_path(kernel) -> str:
+    """The cache folder numba's own locator search picks for ``kernel`` now (what a fresh process would use)."""
+    from numba.core.caching import CompileResultCacheImpl
+
+    return CompileResultCacheImpl(kernel.py_func).locator.get_cache_path()
+
+
+@pytest.mark.parametrize("where", ["in_tree", "NUMBA_CACHE_DIR", "read_only_install"])
+def test_cache_dir_is_where_numba_caches_the_kernels(where, tmp_path, monkeypatch):
+    pytest.importorskip("numba")
+    import numba
+    from numba.core import caching
+
+    from sosmc_gym import _jit
+    from sosmc_gym.controllers.adaptation import clipped_theta_hat_dot_into
+    from sosmc_gym.sim.kernel import step_single
+
+    monkeypatch.setattr(numba.config, "CACHE_DIR", "")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "user-cache"))  # numba's user-wide folder, here
+    if where == "NUMBA_CACHE_DIR":
+        monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path / "numba-cache"))
+    elif where == "read_only_install":  # a site-packages the user cannot write: numba's __pycache__ test fails
+
+        def refuse(self):
+            raise PermissionError(13, "read-only", self.get_cache_path())
+
+        monkeypatch.setattr(caching.InTreeCacheLocator, "ensure_cache_path", refuse)
+    want = [_numba_locator_path(step_single), _numba_locator_path(clipped_theta_hat_dot_into)]
+    assert _jit.kernel_cache_dirs() == want
+    assert _jit.cache_dir() == want[0]
+    assert _jit.compile_marker().startswith(want[0] + "/")
+    if where == "in_tree":
+        assert want[0] == step_single._cache.cache_path  # the cache the imported kernel really uses
+        assert want[0].endswith("/sosmc_gym/sim/__pycache__")
+    elif where == "NUMBA_CACHE_DIR":
+        assert all(w.startswith(str(tmp_path / "numba-cache") + "/") for w in want)
+    else:
+        assert all(w.startswith(str(tmp_path / "user-cache") + "/numba/") for w in want)
+    # the notice names those folders (the package's top-level __pycache__ holds no kernel)
+    text = _jit.COMPILE_NOTICE.format(dir=" and ".join(_jit.kernel_cache_dirs()))
+    assert want[0] in text
+    assert want[1] in text
