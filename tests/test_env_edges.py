@@ -182,3 +182,47 @@ def test_cache_dir_is_where_numba_caches_the_kernels(where, tmp_path, monkeypatc
     text = _jit.COMPILE_NOTICE.format(dir=" and ".join(_jit.kernel_cache_dirs()))
     assert want[0] in text
     assert want[1] in text
+
+
+# --- run_episode takes a Context, and names with spaces -----------------------------------------------------
+def _reference_spec():
+    from sosmc_gym.bench.leaderboard.policies import reference_specs
+
+    return next(s for s in reference_specs() if s.target == "sosmc" and dict(s.kwargs).get("gamma") == 100.0)
+
+
+def test_run_episode_takes_a_context():
+    from sosmc_gym.bench.leaderboard.run import run_episode
+    from sosmc_gym.bench.scenarios import Scenario
+
+    ctx = Context.from_alpha(2.0).replace(n_revolutions=1.0)
+    spec = _reference_spec()
+    got = run_episode(spec, ctx, "my task")
+    want = run_episode(spec, Scenario("my task", "a user context", context=ctx, seed=0), "my task")
+    assert (got.scenario, got.group, got.error) == ("my task", "my task", "")
+    assert got.metrics == want.metrics
+    assert got.metrics["rms_r"] is not None
+    plain = run_episode(spec, ctx)  # no group: the scenario's name
+    assert (plain.scenario, plain.group) == ("context", "context")
+    assert plain.metrics == want.metrics
+    with pytest.raises(TypeError, match="a Scenario or a Context, got str"):
+        run_episode(spec, "nominal", "nominal")
+
+
+def test_scenario_names_with_spaces_are_written_safely(tmp_path):
+    import csv
+    import io
+    import json
+
+    from sosmc_gym.bench.leaderboard import run_leaderboard
+    from sosmc_gym.bench.leaderboard.output import render_csv, render_markdown, write_results
+    from sosmc_gym.bench.scenarios import Scenario
+
+    sc = Scenario("my task, 2 revs", "a user context", context=Context.from_alpha(2.0))
+    run = run_leaderboard([_reference_spec()], [sc], jobs=1)
+    rows = list(csv.DictReader(io.StringIO(render_csv(run.report))))
+    assert [r["scenario"] for r in rows] == ["my task, 2 revs"]  # quoted by the CSV writer, read back whole
+    assert "my task, 2 revs" in render_markdown(run.report)
+    paths = write_results(tmp_path, run.report)
+    assert sorted(p.name for p in paths) == ["leaderboard.csv", "leaderboard.json", "leaderboard.md"]
+    assert json.loads((tmp_path / "leaderboard.json").read_text())["suite"][0]["name"] == "my task, 2 revs"

@@ -77,7 +77,8 @@ def test_physical_variations_change_only_what_they_say():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"name": "has space"}, "without spaces"),
+        ({"name": "two\nlines"}, "non-empty printable string"),  # a name with spaces is fine (test_env_edges.py)
+        ({"name": "  "}, "non-empty printable string"),
         ({"description": " "}, "needs a description"),
         ({"trajectory": "spiral"}, "unknown trajectory 'spiral'"),
         ({"alpha": 0.0}, "alpha must be > 0"),

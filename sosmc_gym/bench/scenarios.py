@@ -95,8 +95,10 @@ LEGACY_KEYWORDS = ("plant", "trajectory", "n_revolutions", "noise_std", "quantiz
 
 
 def _check_name(name: object) -> None:
-    if not isinstance(name, str) or not name or any(c.isspace() for c in name):
-        raise SosmcError(f"scenario name must be a non-empty string without spaces, got {name!r}")
+    # spaces are fine (the names go into JSON, CSV and Markdown cells, never into file names); a line break or
+    # another control character would break the one-line tables and messages
+    if not isinstance(name, str) or not name.strip() or not name.isprintable():
+        raise SosmcError(f"scenario name must be a non-empty printable string (spaces allowed), got {name!r}")
 
 
 def _check_seed(name: str, seed: object) -> int:
@@ -156,7 +158,7 @@ class Scenario:
     Parameters
     ----------
     name : str
-        Unique identifier (used on the command line and in the result files), no spaces.
+        Unique identifier (used on the command line and in the result files); printable, spaces allowed.
     description : str
         One sentence saying what differs from the nominal benchmark.
     context : Context, optional

@@ -36,7 +36,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ...errors import SosmcError
-from ..scenarios import SCENARIOS, AnyScenario, Scenario, expand
+from ...sim.context import Context
+from ..scenarios import DEFAULT_SEED, SCENARIOS, AnyScenario, RandomizedScenario, Scenario, expand
 from .policies import PolicySpec
 
 #: Scenarios whose time series are kept (for the xy tracking plot).
@@ -128,8 +129,46 @@ def failed_episode(task: Task, error: str, kind: str, wall_time: float = 0.0) ->
     return Episode(spec.label, scenario.name, group, _failed_metrics(reason), error, wall_time, error_kind=kind)
 
 
-def run_episode(spec: PolicySpec, scenario: Scenario, group: str, keep_series: bool = False) -> Episode:
+#: Name of the scenario :func:`run_episode` wraps a bare Context into when no ``group`` names it.
+CONTEXT_NAME = "context"
+
+
+def as_scenario(scenario: Scenario | Context, name: str | None = None) -> Scenario:
+    """``scenario`` itself, or a bare :class:`~sosmc_gym.sim.context.Context` wrapped into a :class:`Scenario`
+    named ``name`` (default :data:`CONTEXT_NAME`), with the suite's seed (``DEFAULT_SEED``), as
+    :func:`~sosmc_gym.bench.scenarios.scenario_from_file` wraps a context file's.
+
+    Raises
+    ------
+    TypeError
+        Neither a Scenario nor a Context (a RandomizedScenario: expand it into its draws first).
+    """
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, Context):
+        return Scenario(CONTEXT_NAME if name is None else name, "a user context", context=scenario, seed=DEFAULT_SEED)
+    extra = " (expand a RandomizedScenario into its draws: sosmc_gym.bench.scenarios.expand)" \
+        if isinstance(scenario, RandomizedScenario) else ""  # fmt: skip
+    raise TypeError(f"scenario must be a Scenario or a Context, got {type(scenario).__name__}{extra}")
+
+
+def run_episode(
+    spec: PolicySpec, scenario: Scenario | Context, group: str | None = None, keep_series: bool = False
+) -> Episode:
     """One episode of ``spec`` on the fixed ``scenario`` (fresh env, fresh policy, fixed seed).
+
+    Parameters
+    ----------
+    spec : PolicySpec
+        The policy.
+    scenario : Scenario or Context
+        The task; a bare Context runs as a scenario named ``group`` (:func:`as_scenario`: default
+        ``"context"``, seed 0), so ``run_episode(spec, ctx, "my task")`` is the episode of ``Scenario("my task",
+        ..., context=ctx)``. Names may hold spaces.
+    group : str, optional
+        The top-level suite entry the episode belongs to (default: the scenario's name).
+    keep_series : bool
+        Keep the ``t``, ``q``, ``q_d`` time series in :attr:`Episode.series`.
 
     A policy that raises anything (``SystemExit`` and ``KeyboardInterrupt`` included) while it
     is built or while it acts gives a failed :class:`Episode`; only a real interruption of the
@@ -138,6 +177,11 @@ def run_episode(spec: PolicySpec, scenario: Scenario, group: str, keep_series: b
     from ...envs.evaluation import evaluate
     from ..backends import must_propagate
 
+    scenario = as_scenario(scenario, group)
+    if group is None:
+        group = scenario.name
+    elif not isinstance(group, str) or not group.strip():
+        raise SosmcError(f"group must be a non-empty string, got {group!r}")
     t0 = time.perf_counter()
     task = (spec, scenario, group, keep_series)
     try:
@@ -274,11 +318,13 @@ def evaluate_all(
 
 
 __all__ = [
+    "CONTEXT_NAME",
     "DEFAULT_EPISODE_TIMEOUT",
     "DEFAULT_JOBS",
     "ERROR_KINDS",
     "SERIES_SCENARIOS",
     "Episode",
+    "as_scenario",
     "evaluate_all",
     "failed_episode",
     "plan",
