@@ -43,12 +43,13 @@ from ..bench.backends import add_backend_arguments
 from ..bench.scenarios import SCENARIOS, Scenario, get_scenario, scenario_from_file
 from ..bench.suite2.sets import SETS, TRACKS
 from ..errors import SosmcError
+from ..tables import FULL_WIDTH, output_width
 
 #: Benchmark suites of ``--suite``.
 SUITES = ("2.0", "1.0")
 
-#: Width [characters] of the printed table when the output is not a terminal.
-FULL_TABLE_WIDTH = 200
+#: Width [characters] of the printed tables when the output is not a terminal and COLUMNS is not set.
+FULL_TABLE_WIDTH = FULL_WIDTH
 
 #: Default output directory.
 DEFAULT_OUT = "leaderboard-results"
@@ -191,14 +192,19 @@ def run(args: argparse.Namespace) -> int:
 
     from ..bench.backends import Interrupted, call_with_timeout, handle_signals, must_propagate
     from ..bench.leaderboard import default_policies, parse_user_policy, run_leaderboard
-    from ..bench.leaderboard.output import check_out_dir, claim_out_dir, rich_table, unbuildable_policies, write_results
+    from ..bench.leaderboard.output import (
+        check_out_dir,
+        claim_out_dir,
+        ranking_table,
+        unbuildable_policies,
+        write_results,
+    )
     from ..bench.leaderboard.run import DEFAULT_EPISODE_TIMEOUT
 
     try:
         with handle_signals():  # SIGTERM unwinds like Ctrl-C: the pool's workers are killed
             if choose_suite(args) == "2.0":
                 return run_suite2_command(args)
-            console = Console()
             err = Console(stderr=True, soft_wrap=True)
             contexts = context_scenarios(getattr(args, "context", None) or [])
             if args.scenario:
@@ -271,12 +277,8 @@ def run(args: argparse.Namespace) -> int:
 
                         plots = make_plots(lb.report, lb.episodes, claim, REFERENCE_LABEL)
                 paths = write_results(claim, lb.report, [p.name for p in plots])
-            if not console.is_terminal:  # piped or captured: print the full table without wrapping
-                console = Console(width=max(console.width, FULL_TABLE_WIDTH))
-            compact = console.width < 45 + 13 * len(scenarios)  # room for one column per scenario
-            console.print(rich_table(lb.report, compact=compact))
-            if compact:
-                console.print(f"(narrow terminal: every scenario's column is in {out_dir / 'leaderboard.md'})")
+            console = Console(width=output_width(full=FULL_TABLE_WIDTH))  # COLUMNS, the terminal's, or full
+            ranking_table(lb.report).print(console)  # a grid if it fits, else one block per policy
             prov = lb.report["provenance"]
             console.print(f"{len(lb.episodes)} episodes in {prov['wall_time_s']:.1f} s with {args.jobs} worker(s); "
                           f"wrote {', '.join(str(p) for p in [*paths, *plots])}")  # fmt: skip
@@ -329,12 +331,11 @@ def run_suite2_command(args: argparse.Namespace) -> int:
     from ..bench.backends import call_with_timeout, must_propagate
     from ..bench.leaderboard import default_policies, parse_user_policy
     from ..bench.leaderboard.output import check_out_dir, claim_out_dir
-    from ..bench.leaderboard.output2 import plot_profiles, rich_tables, write_results2
+    from ..bench.leaderboard.output2 import plot_profiles, track_tables, write_results2
     from ..bench.leaderboard.policies import PolicySpec
     from ..bench.leaderboard.suite2 import ILC_TRIALS, run_suite2, select
     from ..sim.context import Context
 
-    console = Console()
     err = Console(stderr=True, soft_wrap=True)
     tracks, sets = select(args.track, args.sets)  # unknown names: one line listing the valid ones
     out = check_out_dir(args.out)
@@ -390,10 +391,9 @@ def run_suite2_command(args: argparse.Namespace) -> int:
             else:
                 plots = plot_profiles(lb.report, claim)
         paths = write_results2(claim, lb.report, [p.name for p in plots])
-    if not console.is_terminal:
-        console = Console(width=max(console.width, FULL_TABLE_WIDTH))
-    for table in rich_tables(lb.report):
-        console.print(table)
+    console = Console(width=output_width(full=FULL_TABLE_WIDTH))  # COLUMNS, the terminal's, or full
+    for table in track_tables(lb.report):
+        table.print(console)  # a grid if it fits, else one block per policy
     prov = lb.report["provenance"]
     n_draws = sum(len(e["runs"]) for p in lb.report["policies"] for e in p["sets"].values())
     console.print(f"{n_draws} draws of {len(specs)} policies on {len(sets)} sets in {prov['wall_time_s']:.1f} s "

@@ -25,6 +25,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ..argtypes import float_range, int_range
+from ..tables import PrintedTable, output_width
 
 #: The clock of every measurement: CPU time of this process, so that the figures are per core
 #: and do not depend on what else runs on the machine (everything timed here is single-threaded).
@@ -264,13 +265,9 @@ def run_vector(args: argparse.Namespace) -> int:
         del built
         gc.collect()
 
-    table = Table(title=f"Batched env speed: env-steps per CPU second (one process, one core; "
-                        f"best of {args.repeats} x >= {args.seconds:g} s)")  # fmt: skip
-    table.add_column("setup")
-    for n in args.n_envs:
-        table.add_column(f"N={n}", justify="right")
-    for name, *_ in setups:
-        table.add_row(name, *(_fmt(results[(name, n)]) for n in args.n_envs))
+    title = (f"Batched env speed: env-steps per CPU second (one process, one core; "
+             f"best of {args.repeats} x >= {args.seconds:g} s)")  # fmt: skip
+    rows = [[name, *(_fmt(results[(name, n)]) for n in args.n_envs)] for name, *_ in setups]
     ours = "RTRobot native, random"
     others = ("CartPole-v1 native, random", "RTRobot SyncVectorEnv, random")
     ratios: dict[tuple[str, int], float | None] = {}
@@ -280,9 +277,9 @@ def run_vector(args: argparse.Namespace) -> int:
             a, b = results[(ours, n)], results[(other, n)]
             ratios[(other, n)] = a / b if a and b else None
             cells.append("-" if ratios[(other, n)] is None else f"{ratios[(other, n)]:.2f}")
-        table.add_row(f"ratio native / {other.split(',')[0]}", *cells)
-    console = Console()
-    console.print(table)
+        rows.append([f"ratio native / {other.split(',')[0]}", *cells])
+    console = Console(width=output_width())  # COLUMNS, the terminal's, or the full table's
+    PrintedTable(["setup", *(f"N={n}" for n in args.n_envs)], rows, title=title, key=(0,)).print(console)
     n_max = max(args.n_envs)
     mem = peak_memory_mib(lambda: native(n_max))
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

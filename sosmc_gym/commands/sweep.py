@@ -132,10 +132,10 @@ def build_spec(args: argparse.Namespace) -> SweepSpec:
 
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
-    from rich.table import Table
 
     from ..bench.sweep.results import CONTEXT_METRICS, METRICS
     from ..bench.sweep.run import run_sweep
+    from ..tables import PrintedTable, output_width
 
     spec = build_spec(args)
     console = Console()
@@ -153,16 +153,11 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler, max_concurrent=args.max_concurrent, storage_path=args.storage,
         verbose=args.verbose, plots=not args.no_plots, progress=progress,
     )  # fmt: skip
-    if not console.is_terminal:  # piped or captured: the full table, without wrapping
-        console = Console(width=max(console.width, 160))
+    console = Console(width=output_width())  # COLUMNS, the terminal's, or the full table's
     labels = {k: lab for k, lab, _ in (*METRICS, *CONTEXT_METRICS)}
-    table = Table(title=f"sweep results: mean [95 % bootstrap CI] (IQM) over seeds; wall time "
-                        f"{report['wall_time_s']:.1f} s")
-    table.add_column("configuration")
-    table.add_column("seeds ok", justify="right")
+    title = f"sweep results: mean [95 % bootstrap CI] (IQM) over seeds; wall time {report['wall_time_s']:.1f} s"
     shown = ("score", "rms_nominal", "n_diverged", *(("rms_context", "ratio_context") if spec.has_context else ()))
-    for m in shown:
-        table.add_column(labels[m], justify="right")
+    rows = []
     for g, per in report["summary"].items():
         n_ok = sum(1 for r in report["trials"] if r["group"] == g and r["status"] == "ok")
         n_all = sum(1 for r in report["trials"] if r["group"] == g)
@@ -178,8 +173,9 @@ def run(args: argparse.Namespace) -> int:
                 txt += f" [{s['ci_low'] * scale:.4g}, {s['ci_high'] * scale:.4g}]"
             txt += f" ({s['iqm'] * scale:.4g})"
             cells.append(txt)
-        table.add_row(g, f"{n_ok}/{n_all}", *cells)
-    console.print(table)
+        rows.append([g, f"{n_ok}/{n_all}", *cells])
+    table = PrintedTable(["configuration", "seeds ok", *(labels[m] for m in shown)], rows, title=title, key=(0,))
+    table.print(console)  # a grid if it fits, else one block per configuration
     bad = [r for r in report["trials"] if r["status"] != "ok"]
     for r in bad:
         console.print(f"[red]{r['trial']}: {r['status']}[/red] {r['error']}")

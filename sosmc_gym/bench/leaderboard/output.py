@@ -22,6 +22,7 @@ from typing import Any
 
 from ...files import ResultDir, atomic_write, check_dir_path, claim_dir
 from ...provenance import git_commit, machine_info, package_version
+from ...tables import PrintedTable
 
 #: Version of the leaderboard.json layout.
 SCHEMA_VERSION = 1
@@ -222,10 +223,10 @@ def compact_rows(report: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     return header, rows
 
 
-def rich_table(report: dict[str, Any], compact: bool = False) -> Any:
-    """The ranking as a :class:`rich.table.Table` (``compact``: :func:`compact_rows`)."""
-    from rich.table import Table
-
+def ranking_table(report: dict[str, Any], compact: bool = False) -> PrintedTable:
+    """The printed ranking (``compact``: :func:`compact_rows`), with the policies' errors and the skips under
+    it: a grid where the terminal is wide enough, one block per policy where it is not
+    (:class:`~sosmc_gym.tables.PrintedTable`)."""
     prov = report["provenance"]
     title = (f"sosmc-gym leaderboard (suite {prov['suite_version']}): RMS hypot(rms_r, rms_phi) in um, "
              f"score relative to {report['scoring']['reference']} (lower is better)")  # fmt: skip
@@ -236,15 +237,14 @@ def rich_table(report: dict[str, Any], compact: bool = False) -> Any:
     lines += [f"{label}: error in {len(where)} run(s) ({', '.join(where[:3])}{' ...' if len(where) > 3 else ''}), "
               f"counted as diverged: {error}" for label, error, where in policy_errors(report) if label not in names]
     lines += [f"skipped {sk['label']}: {sk['reason']}" for sk in report.get("skipped", [])]
-    caption = "\n".join(lines)
-    table = Table(title=title, title_justify="left", caption=caption or None, caption_justify="left",
-                  caption_style="red")  # fmt: skip
     header, rows = compact_rows(report) if compact else table_rows(report)
-    for i, col in enumerate(header):
-        table.add_column(col, justify="left" if i == 1 else "right", overflow="fold")
-    for row in rows:
-        table.add_row(*row)
-    return table
+    return PrintedTable(header, rows, title=title, caption="\n".join(lines) or None, left=(1,))
+
+
+def rich_table(report: dict[str, Any], compact: bool = False) -> Any:
+    """The ranking as a :class:`rich.table.Table` (``compact``: :func:`compact_rows`); the grid of
+    :func:`ranking_table`."""
+    return ranking_table(report, compact).rich()
 
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -453,6 +453,7 @@ __all__ = [
     "md_table",
     "policy_errors",
     "provenance",
+    "ranking_table",
     "render_csv",
     "render_markdown",
     "rich_table",

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ...files import ResultDir, atomic_write
+from ...tables import PrintedTable
 from .output import format_um as _um
 from .output import md_table as _md_table
 
@@ -83,11 +84,11 @@ def track_rows(report: dict[str, Any], track: str) -> tuple[list[str], list[list
     return header, rows
 
 
-def rich_tables(report: dict[str, Any]) -> list[Any]:
-    """One :class:`rich.table.Table` per track, generalization first."""
-    from rich.table import Table
-
-    out = []
+def track_tables(report: dict[str, Any]) -> list[PrintedTable]:
+    """One printed table per track, generalization first, with the policies' errors (and, under the first,
+    the skips): a grid where the terminal is wide enough, one block per policy where it is not
+    (:class:`~sosmc_gym.tables.PrintedTable`)."""
+    out: list[PrintedTable] = []
     ref = report["scoring"]["reference"]
     for name, t in report["tracks"].items():
         title = (f"sosmc-gym leaderboard, suite {report['suite_version']}, track {name} ({', '.join(t['sets'])}): "
@@ -96,15 +97,15 @@ def rich_tables(report: dict[str, Any]) -> list[Any]:
         notes = policy_error_lines(report, t["sets"], bullet="")
         if not out:  # the first table also names the policies that were refused or skipped
             notes += [f"skipped {sk['label']}: {sk['reason']}" for sk in report.get("skipped", [])]
-        table = Table(title=title, title_justify="left", caption="\n".join(notes) or None, caption_justify="left",
-                      caption_style="red")  # fmt: skip
         header, rows = track_rows(report, name)
-        for i, col in enumerate(header):
-            table.add_column(col, justify="left" if i in (1, len(header) - 1) else "right", overflow="fold")
-        for row in rows:
-            table.add_row(*row)
-        out.append(table)
+        out.append(PrintedTable(header, rows, title=title, caption="\n".join(notes) or None,
+                                left=(1, len(header) - 1)))  # fmt: skip
     return out
+
+
+def rich_tables(report: dict[str, Any]) -> list[Any]:
+    """One :class:`rich.table.Table` per track, generalization first: the grids of :func:`track_tables`."""
+    return [t.rich() for t in track_tables(report)]
 
 
 def effort_rows(report: dict[str, Any], track: str = "generalization") -> tuple[list[str], list[list[str]]]:
@@ -346,5 +347,6 @@ __all__ = [
     "set_cell",
     "set_rows",
     "track_rows",
+    "track_tables",
     "write_results2",
 ]
