@@ -290,8 +290,11 @@ def write_results2(out_dir: Path | ResultDir, report: dict[str, Any], plots: Seq
 
 
 def plot_profiles(report: dict[str, Any], out_dir: Path | ResultDir) -> list[Path]:
-    """One PNG per scored set, ``profile_<set>.png``: each ranked policy's performance profile, the fraction
-    of draws with ``rho <= tau`` against ``tau`` (log axis; a failed draw sits at its cap). Needs matplotlib."""
+    """One PNG per scored set of more than one draw, ``profile_<set>.png``: each ranked policy's performance
+    profile, the fraction of draws with ``rho <= tau`` against ``tau`` (log axis; a failed draw sits at its cap).
+    Each policy has its colour of :func:`~sosmc_gym.bench.leaderboard.plots.policy_styles` in every figure;
+    the legend lists the set's ranking in order, without rank numbers (a set's ranks are not a track's);
+    the line ``tau = 1`` is the reference's RMS. Needs matplotlib."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -299,6 +302,7 @@ def plot_profiles(report: dict[str, Any], out_dir: Path | ResultDir) -> list[Pat
 
     from ...bench import stats
     from ..suite2.scoring import profile_taus
+    from .plots import policy_styles
 
     write: Callable[[Path, bytes], Path]
     if isinstance(out_dir, ResultDir):
@@ -312,24 +316,27 @@ def plot_profiles(report: dict[str, Any], out_dir: Path | ResultDir) -> list[Pat
         base = Path(out_dir)
         write = atomic_write
     runs = {p["label"]: p["sets"] for p in report["policies"]}
+    styles = policy_styles(list(runs))  # one colour per policy, the same in every figure
+    ref = report["scoring"]["reference"]
     taus = profile_taus()
     paths = []
     for name, s in report["sets"].items():
         if "ranking" not in s or s["n_draws"] < 2:
             continue
         fig, ax = plt.subplots(figsize=(7.5, 4.5))
-        colors = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(s["ranking"]), 2)))
-        for c, r in zip(colors, s["ranking"], strict=False):
+        ax.axvline(1.0, color="0.45", lw=1.0, ls=":", zorder=0, label=f"tau = 1: the RMS of {ref}")
+        for r in s["ranking"]:
             rho = [d["ratio"] for d in runs[r["policy"]][name]["runs"]]
-            ax.step(taus, stats.performance_profile(rho, taus), where="post", color=c,
-                    label=f"{r['rank']}. {r['policy']}")  # fmt: skip
-        ax.axvline(1.0, color="k", lw=0.8, ls=":")
+            ax.step(taus, stats.performance_profile(rho, taus), where="post", lw=1.4, label=r["policy"],
+                    **styles[r["policy"]])  # fmt: skip
         ax.set_xscale("log")
-        ax.set_xlabel(f"tau (rho = RMS / RMS({report['scoring']['reference']}))")
+        ax.set_xlabel(f"tau (rho = RMS / RMS({ref}))")
         ax.set_ylabel("fraction of draws with rho <= tau")
         ax.set_ylim(-0.02, 1.02)
-        ax.set_title(f"performance profiles, set {name} ({s['n_draws']} draws)")
-        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+        ax.set_title(f"performance profiles, set {name} ({s['n_draws']} draws)", loc="left")
+        ax.set_title("better: up and left \u2196", loc="right", fontsize=9, color="0.3")
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5),
+                  title="in the order of this set's ranking", title_fontsize=7)  # fmt: skip
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
         plt.close(fig)

@@ -23,6 +23,64 @@ from ...files import ResultDir, atomic_write
 #: ``write(path, png_bytes) -> path``: how a figure is stored (default :func:`sosmc_gym.files.atomic_write`).
 Writer = Callable[[Path, bytes], Path]
 
+#: The colour of each shipped policy, the same in every figure of both suites (label -> colour; a key ending
+#: in "*" matches the labels it starts, e.g. both suites' re-learned ILC). Picked to be told apart: any two are
+#: at least 25 apart in CIELAB (delta E 1976; ``tests/test_cli_output.py`` checks it), the reference is black.
+POLICY_COLORS: dict[str, str] = {
+    "SOSMC gamma=100": "#000000",
+    "SOSMC gamma=0": "#9ecae1",
+    "SOSMC gamma=1": "#4292c6",
+    "SOSMC gamma=10": "#08306b",
+    "modified SOSMC gamma=100": "#ff7f00",
+    "Kelly gamma=100": "#33a02c",
+    "computed-torque PD": "#984ea3",
+    "SOSMC tuned": "#e31a1c",
+    "modified SOSMC tuned": "#f781bf",
+    "ILC (shipped, nominal-trained, frozen)": "#8c564b",
+    "ILC re-learned*": "#bcbd22",
+    "RL ppo_residual_sosmc_suite2_turning_wide": "#00c5cd",
+    "RL ppo_residual_sosmc_suite2_turning": "#7f7f7f",
+    "RL recurrent_ppo_residual_sosmc_suite2_inv": "#fdbf6f",
+}
+
+#: Colours of the other policies (yours, an agent not listed above), drawn dashed: each label gets the first
+#: free one from a hash of the label, among the policies of the run (:func:`policy_styles`).
+EXTRA_COLORS = ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#a6761d", "#6a3d9a", "#b15928",
+                "#fb9a99", "#b2df8a", "#cab2d6", "#666666")  # fmt: skip
+
+
+def shipped_color(label: str) -> str | None:
+    """The colour of :data:`POLICY_COLORS` for ``label``, or None for a policy not listed there."""
+    if label in POLICY_COLORS:
+        return POLICY_COLORS[label]
+    for key, color in POLICY_COLORS.items():
+        if key.endswith("*") and label.startswith(key[:-1]):
+            return color
+    return None
+
+
+def policy_styles(labels: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Line style (``color``, ``ls``) of each of ``labels``, the policies of one run: the shipped ones their
+    :data:`POLICY_COLORS` (solid), the others a colour of :data:`EXTRA_COLORS` chosen by a CRC-32 of the label,
+    the next free one if another label of the run has it (dashed). The same for every figure drawn with the
+    same labels, whatever their order, and for a label on its own the same in every run where it does not
+    collide."""
+    import zlib
+
+    out: dict[str, dict[str, Any]] = {}
+    for label in labels:
+        color = shipped_color(label)
+        if color is not None:
+            out[label] = {"color": color, "ls": "-"}
+    used: set[str] = set()
+    for label in sorted(set(labels) - set(out)):
+        start = zlib.crc32(label.encode()) % len(EXTRA_COLORS)
+        picks = [EXTRA_COLORS[(start + k) % len(EXTRA_COLORS)] for k in range(len(EXTRA_COLORS))]
+        color = next((c for c in picks if c not in used), picks[0])  # more than 12 others: colours repeat
+        used.add(color)
+        out[label] = {"color": color, "ls": "--"}
+    return out
+
 
 def _pyplot() -> Any:
     import matplotlib
@@ -54,7 +112,7 @@ def plot_rms_bars(report: dict[str, Any], path: Path, write: Writer | None = Non
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 0.28 * len(labels) * nrow + 1.5 * nrow),
                              sharey=True, squeeze=False)  # fmt: skip
     y = np.arange(len(labels))
-    colors = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(labels), 2)))
+    colors = [policy_styles(labels)[label]["color"] for label in labels]  # as in every figure
     for ax, name in zip(axes.flat, entries, strict=False):
         vals = []
         worst = []
@@ -101,7 +159,7 @@ def _xy(q: np.ndarray) -> np.ndarray:
 
 def plot_xy(
     series: dict[str, dict[str, Any]], best: str, reference: str, path: Path, n_revolutions: float = 2.0,
-    write: Writer | None = None,
+    write: Writer | None = None, labels: Sequence[str] | None = None,
 ) -> Path:
     """xy tracking picture of ``best`` against ``reference`` on the nominal scenario.
 
@@ -117,11 +175,14 @@ def plot_xy(
         Revolutions in the episode (the xy panel shows the last one).
     write : callable, optional
         ``write(path, png_bytes)`` stores the figure (default: an atomic write).
+    labels : sequence of str, optional
+        Every policy of the run, for the colours of :func:`policy_styles` (default: the keys of ``series``).
     """
     plt = _pyplot()
     fig, (ax, ax_e) = plt.subplots(1, 2, figsize=(11, 4.6), gridspec_kw={"width_ratios": [1, 1.3]})
+    colors = policy_styles([*(labels or series), reference, best])  # each policy's colour in every figure
     labels = [lab for lab in dict.fromkeys((reference, best)) if lab in series]
-    styles = [{"color": "tab:blue", "lw": 1.2}, {"color": "tab:orange", "lw": 1.2, "ls": "--"}]
+    styles = [{"color": colors[lab]["color"], "lw": 1.2, "ls": "-" if i == 0 else "--"} for i, lab in enumerate(labels)]
     curves = []
     for label in labels:
         s = series[label]
@@ -189,8 +250,8 @@ def make_plots(
     else:  # the reference leads: draw it against the runner-up
         best = next((lab for lab in ranked[1:] if lab in series), None)
     if series and reference in series and best is not None:
-        paths.append(plot_xy(series, best, reference, out_dir / "leaderboard_xy.png", write=write))
+        paths.append(plot_xy(series, best, reference, out_dir / "leaderboard_xy.png", write=write, labels=ranked))
     return paths
 
 
-__all__ = ["make_plots", "plot_rms_bars", "plot_xy"]
+__all__ = ["EXTRA_COLORS", "POLICY_COLORS", "make_plots", "plot_rms_bars", "plot_xy", "policy_styles", "shipped_color"]
