@@ -503,8 +503,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--randomize", action="store_true", help="domain randomization (theta, tau_e, tau_m, alpha)")
     p.add_argument("--observation", choices=RESIDUAL_OBSERVATIONS, default="full",
                    help="the residual agent's observation: full (26 features, with the episode clock), invariant "
-                        "(21: no clock, no absolute angle, angular channels signed by sign(phi_dot_d)) or turning "
-                        "(the same 21 signed by the reference path's turning sense, constant along a circle)")
+                        "(21: no clock, no absolute angle, angular channels signed by sign(phi_dot_d)), turning "
+                        "(the same 21 signed by the reference path's turning sense, constant along a circle) or "
+                        "turning_wide (turning with the sliding variables s divided by 3e-3 m and 5e-3 rad instead "
+                        "of 3e-4 m and 5e-4 rad, 10x wider, so that offsets of s of several mm are not clipped; the "
+                        "observation of the shipped ppo_residual_sosmc_suite2_turning_wide)")
     p.add_argument("--history", type=int_range(0, 64), default=0, metavar="K",
                    help="memory: append the last K samples' base command, sliding variables and residual actions to "
                         "the residual observation (0: none)")  # fmt: skip

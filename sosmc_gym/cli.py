@@ -61,6 +61,7 @@ quick start:
   sosmc-gym video                 the same as a video file, rtrobot.mp4
   sosmc-gym plot                  diagnostic plots of that episode, episode.png
   sosmc-gym evaluate              the paper's controllers on the benchmark
+  sosmc-gym leaderboard           rank every shipped policy on the benchmark suite (about 2 min)
 
 Run 'sosmc-gym COMMAND --help' for the options of a command.
 """

@@ -8,14 +8,13 @@ import re
 from pathlib import Path
 from typing import Any
 
-from rich.console import Console
-from rich.table import Table
-
 from ..argtypes import ALPHA, GAMMA, REVOLUTIONS, TAU_E, TAU_M, checked, nonempty_path, nonempty_str
 from ..controllers import CONTROLLERS, make_controller
 from ..envs.evaluation import evaluate
 from ..errors import SosmcError
 from ..sim.params import PlantParams
+from ..sim.trajectories import TRAJECTORIES
+from ..tables import PrintedTable, print_table
 
 #: What ``sosmc-gym evaluate`` runs by default: (label, controller name, keyword arguments).
 DEFAULT_SET = (
@@ -48,7 +47,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tau-m", type=TAU_M, default=None,
                    help="motor mechanical time constant [s] (varies k_m; default: Table 2, 8.8 ms)")
     p.add_argument("--rigid", action="store_true", help="simulate without motor dynamics (f = u)")
-    p.add_argument("--trajectory", type=nonempty_str, default=None, help="desired path name (default: circle)")
+    p.add_argument("--trajectory", type=nonempty_str, default=None, metavar="NAME",
+                   help=f"desired path, one of: {', '.join(sorted(TRAJECTORIES))} (default: circle)")
     p.add_argument("--revolutions", type=REVOLUTIONS, default=None,
                    help="episode length in revolutions (default: 2)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -166,18 +166,17 @@ def run(args: argparse.Namespace) -> int:
         return 0
     task = "context file" if args.context is not None else (args.trajectory or "circle")
     est = f"alpha={ctx.alpha:g}" if ctx.alpha is not None else f"theta_hat0={list(ctx.theta_hat0)}"
-    table = Table(title=f"Benchmark: {task}, {est}, tau_e={ctx.motor_r.tau_e:.4g} s, "
-                        f"tau_m={ctx.motor_r.tau_m:.4g} s{' (rigid)' if args.rigid else ''}")
-    for col in ("policy", "rms_r [m]", "rms_phi [m]", "diverged", "peak |u| [N, N m]"):
-        table.add_column(col, justify="left" if col == "policy" else "right")
+    title = (f"Benchmark: {task}, {est}, tau_e={ctx.motor_r.tau_e:.4g} s, "
+             f"tau_m={ctx.motor_r.tau_m:.4g} s{' (rigid)' if args.rigid else ''}")
+
     def fmt(v: float | None) -> str:
         return "-" if v is None else f"{v:.4e}"
 
-    for r in rows:
-        div = f"yes, t={r['divergence_time']:.2f} s" if r["diverged"] else "no"
-        table.add_row(r["policy"], fmt(r["rms_r"]), fmt(r["rms_phi"]), div,
-                      f"{r['peak_u'][0]:.1f}, {r['peak_u'][1]:.1f}")
-    Console().print(table)
+    cells = [[r["policy"], fmt(r["rms_r"]), fmt(r["rms_phi"]),
+              f"yes, t={r['divergence_time']:.2f} s" if r["diverged"] else "no",
+              f"{r['peak_u'][0]:.1f}, {r['peak_u'][1]:.1f}"] for r in rows]  # fmt: skip
+    header = ["policy", "rms_r [m]", "rms_phi [m]", "diverged", "peak |u| [N, N m]"]
+    print_table(PrintedTable(header, cells, title=title, key=(0,)))  # one block per policy where it is narrow
     for r in rows:
         if "saved" in r:
             print(f"wrote {r['saved']}")

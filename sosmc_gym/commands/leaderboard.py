@@ -79,10 +79,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also rank on the task of this context file (repeatable): the JSON of Context.to_json, "
                         "scenario named after the file stem; without --scenario only these contexts run")
     p.add_argument("--no-agents", action="store_true", help="skip the shipped RL agents")
-    p.add_argument("--no-ilc", action="store_true", help="skip the shipped (nominal-trained, frozen) ILC policy")
+    p.add_argument("--no-ilc", action="store_true",
+                   help="skip the ILC policies: the shipped (nominal-trained, frozen) one and, in suite 2.0, the one "
+                        "re-learned on each draw of the repeat track's sets (nominal, repeat)")  # fmt: skip
     p.add_argument("--ilc-relearn", action="store_true",
-                   help="also rank the ILC re-learned on every scenario's own task (a yardstick of what "
-                        "repeating the task buys, not a one-shot policy; about 3x the run time)")
+                   help="suite 1.0 only (suite 2.0 always ranks the ILC re-learned on each draw of its nominal and "
+                        "repeat sets, unless --no-ilc, and ignores this flag): also rank the ILC re-learned on every "
+                        "scenario's own task, a yardstick of what repeating the task buys, not a one-shot policy; "
+                        "about 3x the run time")  # fmt: skip
     p.add_argument("--jobs", "-j", type=WORKERS, default=2,
                    help="worker processes, or CPUs of a local Ray runtime (1: run in this process)")
     add_backend_arguments(p)  # --backend {local,ray}, --address
