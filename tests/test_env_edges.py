@@ -226,3 +226,47 @@ def test_scenario_names_with_spaces_are_written_safely(tmp_path):
     paths = write_results(tmp_path, run.report)
     assert sorted(p.name for p in paths) == ["leaderboard.csv", "leaderboard.json", "leaderboard.md"]
     assert json.loads((tmp_path / "leaderboard.json").read_text())["suite"][0]["name"] == "my task, 2 revs"
+
+
+# --- a controller without its own estimate starts from the context's ----------------------------------------
+def test_evaluate_starts_a_controller_from_the_contexts_estimate():
+    ctx = Context.from_alpha(2.0)
+    implicit = sg.evaluate(sg.AdaptiveSOSMC(gamma=100.0), context=ctx)
+    explicit = sg.evaluate(sg.AdaptiveSOSMC(gamma=100.0, theta_hat0=ctx.theta_hat0), context=ctx)
+    assert implicit.rms_r == pytest.approx(4.727e-4, rel=1e-3)  # 472.7 um, not the nominal estimate's 40.8 um
+    assert implicit.rms_r == explicit.rms_r  # bit for bit
+    assert implicit.rms_phi == explicit.rms_phi
+    # the env's context counts the same way as context=
+    assert sg.evaluate(sg.AdaptiveSOSMC(gamma=100.0), sg.RTRobotEnv(context=ctx)).rms_r == explicit.rms_r
+    # an estimate given explicitly (alpha or theta_hat0) is kept
+    nominal = sg.evaluate(sg.AdaptiveSOSMC(gamma=100.0), context=Context())
+    assert sg.evaluate(sg.AdaptiveSOSMC(gamma=100.0, alpha=1.0), context=ctx).rms_r != explicit.rms_r
+    kept = sg.evaluate(sg.AdaptiveSOSMC(gamma=100.0, theta_hat0=Context().theta_hat0), context=ctx)
+    assert kept.rms_r == pytest.approx(4.08e-5, rel=1e-2)
+    assert nominal.rms_r == pytest.approx(4.08e-5, rel=1e-2)
+
+
+@pytest.mark.parametrize("name", ["sosmc", "kelly", "pd"])
+def test_every_reference_controller_follows_the_context_unless_given(name):
+    ctx = Context.from_alpha(0.5)
+    ctrl = sg.make_controller(name)
+    assert not ctrl.estimate_given
+    got = sg.evaluate(ctrl, context=ctx)
+    assert ctrl.theta_hat0 == ctx.theta_hat0
+    assert ctrl.alpha == 0.5
+    assert not ctrl.estimate_given  # still follows the next context
+    want = sg.evaluate(sg.make_controller(name, alpha=0.5, theta_hat0=ctx.theta_hat0), context=ctx)
+    assert got.summary() == want.summary()
+    back = sg.evaluate(ctrl, context=Context())  # the same controller on the nominal task: the nominal estimate
+    assert back.summary() == sg.evaluate(sg.make_controller(name), context=Context()).summary()
+    for given in ({"alpha": 1.0}, {"theta_hat0": (15.0, 5.0, 25 / 3)}):
+        assert sg.make_controller(name, **given).estimate_given
+
+
+def test_the_dop853_reference_follows_the_context_too():
+    from sosmc_gym.bench.reference_sim import simulate_dop853
+
+    ctx = Context.from_alpha(2.0).replace(n_revolutions=1.0)
+    implicit = simulate_dop853(sg.AdaptiveSOSMC(gamma=100.0), context=ctx)
+    assert implicit == simulate_dop853(sg.AdaptiveSOSMC(gamma=100.0, theta_hat0=ctx.theta_hat0), context=ctx)
+    assert implicit != simulate_dop853(sg.AdaptiveSOSMC(gamma=100.0, alpha=1.0), context=ctx)

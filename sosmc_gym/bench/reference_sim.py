@@ -160,8 +160,9 @@ def simulate_dop853(
     ----------
     policy : ReferenceController
         A controller with ``bind_env``, ``reset`` and ``compute(obs) -> u`` [N, N m]. ``bind_env`` gets an
-        :class:`~sosmc_gym.RTRobotEnv` built with ``context`` (and ``rigid`` and the other keywords); the
-        initial estimate is the policy's own (``theta_hat0`` of the context is not applied).
+        :class:`~sosmc_gym.RTRobotEnv` built with ``context`` (and ``rigid`` and the other keywords); a reference
+        controller without an estimate of its own starts from the context's ``theta_hat0``, as in
+        :func:`sosmc_gym.evaluate` (:meth:`~sosmc_gym.controllers.base.ReferenceController.follow_context`).
     context : Context, optional
         The task (default ``Context()``, the benchmark). Sensor noise and quantization are refused: the
         reference is deterministic.
@@ -209,6 +210,8 @@ def simulate_dop853(
     rhs = reference_rhs(context, rigid=rigid)
 
     policy.bind_env(RTRobotEnv(context=context, rigid=rigid, **env_kwargs))
+    if callable(getattr(policy, "follow_context", None)):
+        policy.follow_context(context)
     policy.reset()
 
     Ts, n, delay = context.Ts, context.n_steps, context.delay

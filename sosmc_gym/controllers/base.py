@@ -58,8 +58,8 @@ class ReferenceController:
     ----------
     gamma : float
         Scalar adaptation gain, ``Gamma = gamma * diag(10, 1, 1)`` [SI].
-    alpha : float
-        Initial-estimate scale, ``theta_hat(0) = alpha * [15, 5, 25/3]`` [1].
+    alpha : float, optional
+        Initial-estimate scale, ``theta_hat(0) = alpha * [15, 5, 25/3]`` [1] (default 1: the nominal estimate).
     gains : GainParams
         Table 1 gains.
     Ts : float
@@ -68,6 +68,14 @@ class ReferenceController:
         Actuator limit used to scale actions [N, N m]; :meth:`bind_env` copies the environment's.
     theta_hat0 : tuple of float, optional
         Explicit initial estimate [kg, kg m, kg m^2], overriding ``alpha * nominal``.
+
+    Notes
+    -----
+    :attr:`estimate_given` records whether ``alpha`` or ``theta_hat0`` was passed. A controller without an
+    estimate of its own starts from the task's: :func:`sosmc_gym.evaluate` (and
+    :func:`~sosmc_gym.bench.reference_sim.simulate_dop853`) call :meth:`follow_context` with the env's context,
+    so ``evaluate(AdaptiveSOSMC(), context=ctx)`` starts from ``ctx.theta_hat0``, as
+    ``AdaptiveSOSMC(theta_hat0=ctx.theta_hat0)`` does; a given estimate is kept.
     """
 
     #: registry name
@@ -79,7 +87,7 @@ class ReferenceController:
     def __init__(
         self,
         gamma: float = 0.0,
-        alpha: float = 1.0,
+        alpha: float | None = None,
         gains: GainParams | None = None,
         Ts: float = 0.01,
         u_max: tuple[float, float] = DEFAULT_U_MAX,
@@ -89,7 +97,9 @@ class ReferenceController:
         if not isinstance(self.gains, GainParams):
             raise SosmcError(f"gains must be a GainParams, got {type(self.gains).__name__}")
         self.gamma = float(gamma)
-        self.alpha = float(alpha)
+        #: whether the initial estimate was given (``alpha`` or ``theta_hat0``): then :meth:`follow_context` keeps it
+        self.estimate_given = alpha is not None or theta_hat0 is not None
+        self.alpha = 1.0 if alpha is None else float(alpha)
         self.theta_hat0 = None if theta_hat0 is None else tuple(float(v) for v in theta_hat0)
         self._gain_row = self.gains.as_array(self.gamma, self.alpha, self._modified, self.theta_hat0)
         check_positive("Ts", Ts, "s")
@@ -105,6 +115,33 @@ class ReferenceController:
         base = getattr(env, "unwrapped", env)
         self.Ts = float(base.Ts)
         self.u_max = check_u_max(base.u_max)
+
+    def follow_context(self, context: Any) -> bool:
+        """Start the next episodes from ``context.theta_hat0`` unless the estimate was given (:attr:`estimate_given`).
+
+        The controller then equals one built with ``theta_hat0=context.theta_hat0`` (and ``alpha=context.alpha``
+        where the context's estimate is a multiple of the nominal), bit for bit; it still follows the next
+        context it is given. A controller with per-row settings (:meth:`set_row_params`) is left as it is.
+
+        Parameters
+        ----------
+        context : Context
+            The task (:class:`~sosmc_gym.sim.context.Context`).
+
+        Returns
+        -------
+        bool
+            Whether the estimate now is the context's.
+        """
+        if getattr(self, "estimate_given", True) or self._gain_rows is not None:
+            return False
+        theta_hat0 = tuple(float(v) for v in context.theta_hat0)
+        self._gain_row = self.gains.as_array(self.gamma, self.alpha, self._modified, theta_hat0)
+        self.theta_hat0 = theta_hat0
+        if context.alpha is not None:
+            self.alpha = float(context.alpha)
+        self._n = None  # the states (and the estimate) are initialized again at the next call
+        return True
 
     def params(self) -> dict[str, Any]:
         """The controller's settings, for result provenance."""
@@ -146,6 +183,8 @@ class ReferenceController:
         rows = [self.gains.as_array(gi, ai, self._modified, ti)
                 for gi, ai, ti in zip(g.tolist(), a.tolist(), th, strict=True)]  # fmt: skip
         self._gain_rows = np.stack(rows)
+        if alpha is not None or theta_hat0 is not None:
+            self.estimate_given = True
         self._n = None
         return self
 
@@ -245,8 +284,8 @@ class AdaptiveSOSMC(ReferenceController):
     ----------
     gamma : float
         Adaptation gain scale (0 disables adaptation) [SI].
-    alpha : float
-        Initial-estimate scale [1].
+    alpha : float, optional
+        Initial-estimate scale [1] (default 1; see :class:`ReferenceController` for a context's estimate).
     modified : bool
         Drop the ``- Lambda s_dot`` term (the paper's modified SOSMC, Fig. 5).
     gains : GainParams
@@ -265,7 +304,7 @@ class AdaptiveSOSMC(ReferenceController):
     def __init__(
         self,
         gamma: float = 100.0,
-        alpha: float = 1.0,
+        alpha: float | None = None,
         modified: bool = False,
         gains: GainParams | None = None,
         Ts: float = 0.01,
@@ -308,8 +347,8 @@ class Kelly(ReferenceController):
     ----------
     gamma : float
         Adaptation gain scale [SI].
-    alpha : float
-        Initial-estimate scale [1].
+    alpha : float, optional
+        Initial-estimate scale [1] (default 1; see :class:`ReferenceController` for a context's estimate).
     gains : GainParams
         Table 1 gains (``K_p``, ``K_d``, ``Lambda`` and ``Gamma`` are used).
     Ts : float
@@ -326,7 +365,7 @@ class Kelly(ReferenceController):
     def __init__(
         self,
         gamma: float = 100.0,
-        alpha: float = 1.0,
+        alpha: float | None = None,
         gains: GainParams | None = None,
         Ts: float = 0.01,
         u_max: tuple[float, float] = DEFAULT_U_MAX,
@@ -353,8 +392,8 @@ class ComputedTorquePD(ReferenceController):
 
     Parameters
     ----------
-    alpha : float
-        Model scale [1].
+    alpha : float, optional
+        Model scale [1] (default 1; see :class:`ReferenceController` for a context's estimate).
     gains : GainParams
         Table 1 gains (``K_p`` and ``K_d`` are used).
     Ts : float
@@ -370,7 +409,7 @@ class ComputedTorquePD(ReferenceController):
 
     def __init__(
         self,
-        alpha: float = 1.0,
+        alpha: float | None = None,
         gains: GainParams | None = None,
         Ts: float = 0.01,
         u_max: tuple[float, float] = DEFAULT_U_MAX,

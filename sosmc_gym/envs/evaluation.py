@@ -33,7 +33,7 @@ def evaluate(
     >>> from sosmc_gym.controllers import AdaptiveSOSMC
     >>> from sosmc_gym.sim.context import Context
     >>> ctx = Context.from_alpha(2.0)
-    >>> res = evaluate(AdaptiveSOSMC(gamma=100.0, theta_hat0=ctx.theta_hat0), context=ctx)  # doctest: +SKIP
+    >>> res = evaluate(AdaptiveSOSMC(gamma=100.0), context=ctx)  # starts from ctx.theta_hat0  # doctest: +SKIP
 
     Parameters
     ----------
@@ -48,8 +48,11 @@ def evaluate(
         Seed of ``env.reset``.
     context : Context, optional
         The task (:class:`~sosmc_gym.sim.context.Context`): the env is ``RTRobotEnv(context=context,
-        **env_kwargs)``. Not with ``env``. The env does not set a policy's initial estimate: build a
-        model-based policy with ``theta_hat0=context.theta_hat0`` (or ``alpha=``) yourself.
+        **env_kwargs)``. Not with ``env``. A reference controller built without an estimate of its own
+        (neither ``alpha`` nor ``theta_hat0``) starts from the task's ``theta_hat0`` (this ``context``, or the
+        given env's): :meth:`~sosmc_gym.controllers.base.ReferenceController.follow_context`, so that
+        ``evaluate(AdaptiveSOSMC(), context=ctx)`` equals ``evaluate(AdaptiveSOSMC(theta_hat0=ctx.theta_hat0),
+        context=ctx)``; a given estimate is kept. Other policies (agents, ILC, callables) set their own.
     **env_kwargs
         Arguments of :class:`~sosmc_gym.RTRobotEnv` when ``env`` is None (with ``context``: only the
         simulation options, e.g. ``rigid``, ``rtol``; the env refuses a task keyword such as ``plant``).
@@ -64,6 +67,7 @@ def evaluate(
     TypeError
         ``context`` is not a Context, or ``context``/``env_kwargs`` are given together with ``env``.
     """
+    from ..controllers.base import ReferenceController
     from .env import RTRobotEnv
 
     if context is not None and not isinstance(context, Context):
@@ -80,6 +84,8 @@ def evaluate(
         env = policy.wrap_env(env)
     if hasattr(policy, "bind_env"):
         policy.bind_env(env)
+    if isinstance(policy, ReferenceController):  # a controller without its own estimate starts from the task's
+        policy.follow_context(base.context)
     if hasattr(policy, "reset"):
         policy.reset()
     act = _as_action_fn(policy)
