@@ -204,7 +204,8 @@ BAD = [
     ({"theta2": 12.0}, "theta1 r^2 - 2 theta2 r + theta3"),
     ({"path.kind": "spiral"}, "path.kind"),
     ({"Ts": 1e-6, "n_revolutions": 1e4}, "too long"),
-    ({"Ts": 10.0}, "at least one sample"),
+    ({"Ts": 10.0}, "Ts must be in (0, 1] [s], got Ts=10.0"),
+    ({"Ts": 0.5}, "at least 8"),
 ]
 
 
@@ -216,9 +217,9 @@ def test_bad_value_is_refused_naming_the_feature(features, needle):
 
 
 BAD_TYPES = [
-    ({"delay": 1.0}, "delay"),
+    ({"delay": 1.5}, "delay"),
     ({"delay": True}, "delay"),
-    ({"path.direction": 1.0}, "direction"),
+    ({"path.direction": 1.5}, "direction"),
     ({"Ts": "0.01"}, "Ts"),
     ({"motor_r.L": None}, "motor_r.L"),
     ({"u_max.r": "big"}, "u_max.r"),
@@ -256,13 +257,14 @@ def test_payload_enters_the_inertia_check():
     assert Context(theta3=2.0, payload=30.0).theta1_total == 45.51
 
 
-def test_unknown_feature_lists_the_valid_ones_and_close_matches():
+def test_unknown_feature_lists_the_valid_groups_and_close_matches():
     with pytest.raises(SosmcError) as e:
         Context().replace(**{"motro_r.L": 1e-3})
     msg = str(e.value)
     assert "'motor_r.L'" in msg
     assert "did you mean" in msg
-    assert "friction_phi.F_v" in msg  # the valid names are listed
+    assert "friction_phi.*" in msg  # the valid groups are listed, compactly (issue 30)
+    assert len(msg) < 600
     with pytest.raises(SosmcError, match="figure_eight"):
         Context().replace(**{"path.width": 0.1})  # a feature of another path kind
 
@@ -437,7 +439,7 @@ def test_space_refuses_bad_ranges():
     with pytest.raises(SosmcError, match="delay takes int"):
         ContextSpace({"delay": Uniform(0.0, 2.0)})
     with pytest.raises(TypeError, match="delay"):
-        ContextSpace({"delay": Choice([0.0, 1.0])})
+        ContextSpace({"delay": Choice([0.0, 0.5])})  # whole floats are ints (issue 30), 0.5 is not
     with pytest.raises(SosmcError, match="unknown context feature 'theta4'"):
         ContextSpace({"theta4": Uniform(0.0, 1.0)})
     with pytest.raises(SosmcError, match=r"path\.kind can only be fixed"):

@@ -92,7 +92,7 @@ def test_nan_in_any_component_is_never_accepted():
     x0 = np.array([0.6, 0.2, 0.0, 0.0, np.nan, 0.0])
     _, _, _, ok = integrate_sample(x0, np.array([1.0, 1.0]), p)
     assert not ok
-    env = sg.RTRobotEnv(rigid=True, u_max=(1e300, 1e300))
+    env = sg.RTRobotEnv(rigid=True, u_max=(1e12, 1e12))  # the top of the u_max range (issue 30: 1e300 is no limit)
     env.reset()
     obs, reward, *_ = env.step(np.array([1.0, 1.0]))
     assert np.all(np.isfinite(obs))

@@ -90,8 +90,9 @@ def test_bad_context_axes_are_refused(kwargs, error, message):
         spec_with(**kwargs)
 
 
-def test_unknown_feature_lists_the_valid_ones():
-    with pytest.raises(SosmcError, match=r"Valid features \(path.kind='circle'\): \['theta1', .*'friction_r.F_v'"):
+def test_unknown_feature_lists_the_valid_ones_of_its_group():
+    # compactly (issue 30): the features of the group named, not all 54
+    with pytest.raises(SosmcError, match=r"the features of motor_r: \['motor_r.i', 'motor_r.R', 'motor_r.L'"):
         spec_with(grid=(("motor_r.resistance", (1.0,)),))
 
 

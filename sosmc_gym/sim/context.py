@@ -99,29 +99,149 @@ _RULES: dict[str, tuple[Callable[[float], bool], str]] = {
 }
 
 
-def _check_float(name: str, value: object, unit: str, rule: str) -> float:
-    """``value`` as a float satisfying ``rule``; TypeError for a non-number, SosmcError otherwise."""
+def _fmt(v: float) -> str:
+    return f"{v:g}"
+
+
+class Bound(NamedTuple):
+    """The allowed range of a float feature: ``lo <= v <= hi`` (or ``v == 0`` when ``zero``; SPEC section 7).
+
+    ``sign`` is the coarse rule (``"pos"``, ``"nonneg"``, ``"real"``) whose violation keeps its short message
+    (``"theta1 must be > 0"``); the range bounds it physically, so that no feature can make a task degenerate
+    (an actuator limit that is no limit, a phase that swamps the angle, a path that overflows).
+    """
+
+    sign: str  #: "pos", "nonneg" or "real"
+    lo: float  #: smallest allowed value (of a nonzero value when ``zero``)
+    hi: float  #: largest allowed value (``math.inf``: bounded by another rule, e.g. the episode length)
+    zero: bool = False  #: 0 is allowed too (a term that is off), besides ``[lo, hi]``
+
+    def ok(self, v: float) -> bool:
+        """Whether the finite float ``v`` is allowed."""
+        return self.lo <= v <= self.hi or (self.zero and v == 0.0)
+
+    def _core(self, word: str) -> str:
+        open_lo = self.sign == "pos" and self.lo == 0.0  # (0, hi]: any positive value up to hi
+        if self.hi == math.inf:
+            return f"{'>' if open_lo else '>='} {_fmt(self.lo)}"
+        return f"{word}{'(' if open_lo else '['}{_fmt(self.lo)}, {_fmt(self.hi)}]"
+
+    def text(self) -> str:
+        """The range as text: ``"[0.01, 10000]"``, ``"(0, 1]"``, ``"0 or [1e-09, 1]"``, ``"> 0"``."""
+        return ("0 or " if self.zero else "") + self._core("")
+
+    def within(self) -> str:
+        """The range for a sentence "x must be ...": ``"in [0.01, 10000]"``, ``"0 or in [1e-09, 1]"``."""
+        return ("0 or " if self.zero else "") + self._core("in ")
+
+
+def _bound(sign: str, lo: float, hi: float, zero: bool = False) -> Bound:
+    return Bound(sign, lo, hi, zero)
+
+
+#: The ranges of the float features (SPEC section 7); docs/contexts.md's feature table shows them
+#: (``tests/test_context_docs.py`` generates it from :data:`FEATURES`, whose ``valid`` column is these).
+#: Generous: about 1e3 times the benchmark's value either way for the plant and the motors, loads up to
+#: 1e4 N (N m), paths up to 100 m; angles and phases within 1e3 rad (beyond, ``sin`` of them keeps no digits).
+#: ``Ts`` and ``n_revolutions`` are bounded below by the episode instead (``1 <= n_steps <= 10**6``).
+BOUNDS: dict[str, Bound] = {
+    "theta1": _bound("pos", 1e-2, 1e4), "theta2": _bound("real", -1e4, 1e4), "theta3": _bound("pos", 1e-2, 1e4),
+    "payload": _bound("nonneg", 0.0, 1e4),
+    "motor.i": _bound("pos", 1e-4, 10.0), "motor.R": _bound("pos", 1e-3, 1e3), "motor.L": _bound("pos", 1e-6, 10.0),
+    "motor.k_m": _bound("pos", 1e-4, 100.0), "motor.J_m": _bound("pos", 1e-9, 1.0),
+    "motor.tau_e": _bound("pos", 1e-6, 10.0), "motor.tau_m": _bound("pos", 1e-6, 100.0),
+    "friction.F_v": _bound("nonneg", 0.0, 1e4), "friction.F_c": _bound("nonneg", 0.0, 1e4),
+    "friction.v_s": _bound("pos", 1e-6, 10.0),
+    "disturbance.d0": _bound("real", -1e4, 1e4), "disturbance.d1": _bound("real", -1e4, 1e4),
+    "disturbance.f_d": _bound("nonneg", 0.0, 1e3), "disturbance.p_d": _bound("real", -1e3, 1e3),
+    "sensor.noise_q": _bound("nonneg", 0.0, 1.0), "sensor.noise_q_dot": _bound("nonneg", 0.0, 100.0),
+    "sensor.quantization": _bound("nonneg", 1e-9, 1.0, zero=True),
+    "u_max": _bound("pos", 1e-3, 1e12), "Ts": _bound("pos", 0.0, 1.0),
+    "dq0": _bound("real", -100.0, 100.0), "q_dot0": _bound("real", -100.0, 100.0),
+    "theta_hat0": _bound("real", -1e5, 1e5), "alpha": _bound("pos", 1e-3, 1e3),
+    "path.x_c": _bound("real", -100.0, 100.0), "path.y_c": _bound("real", -100.0, 100.0),
+    "path.radius": _bound("pos", 1e-3, 100.0), "path.width": _bound("pos", 1e-3, 100.0),
+    "path.height": _bound("pos", 1e-3, 100.0), "path.a_x": _bound("real", -100.0, 100.0),
+    "path.a_y": _bound("real", -100.0, 100.0), "path.w_x": _bound("real", -1e5, 1e5),
+    "path.w_y": _bound("real", -1e5, 1e5), "path.phase": _bound("real", -1e3, 1e3),
+    "path.p_x": _bound("real", -1e3, 1e3), "path.p_y": _bound("real", -1e3, 1e3),
+    "path.period": _bound("pos", 1e-3, 1e4), "n_revolutions": _bound("pos", 0.0, math.inf),
+}  # fmt: skip
+
+#: Fewest samples per revolution of the path (``path.period / Ts``), and per oscillation of each coordinate
+#: of a Lissajous path: below it the sampled reference is no longer the path (two or fewer samples per
+#: revolution are a line or a point).
+MIN_SAMPLES_PER_REVOLUTION = 8
+
+#: Smallest extent [m] of a path (the largest side of its bounding box over the episode): a smaller one is
+#: a point, tracked "perfectly" by standing still.
+MIN_PATH_SIZE = 1e-3
+
+#: Largest radius [m] a path or the initial state may reach (the path features are bounded well inside it).
+R_MAX = 1e3
+
+#: Fewest revolutions of a task to rank: the metric is the last full revolution (SPEC section 7), which a
+#: shorter episode does not have (its window would hold the start transient). :func:`read_context_file`
+#: (every ``--context`` command) requires it; the API takes shorter episodes (smoke tests, short rollouts).
+MIN_SCORED_REVOLUTIONS = 1.0
+
+
+def _check_float(name: str, value: object, unit: str, rule: str | Bound) -> float:
+    """``value`` as a float satisfying ``rule`` (a :data:`_RULES` name or a :class:`Bound`); TypeError for a
+    non-number, SosmcError (naming the feature, the value and the allowed range) otherwise."""
     check_real(name, value, unit)
-    v = float(value)  # type: ignore[arg-type]
-    ok, text = _RULES[rule]
+    shown = _show(value)
+    bound = rule if isinstance(rule, Bound) else None
+    ok, text = _RULES[bound.sign if bound else rule]  # type: ignore[index]
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except OverflowError:  # an int of hundreds of digits (JSON allows them)
+        raise SosmcError(f"{name} must be {bound.within() if bound else text} [{unit}], got {name}={shown}") from None
     if not math.isfinite(v):
-        raise SosmcError(f"{name} must be a finite number ({text}) [{unit}], got {name}={value!r}")
-    if not ok(v):
-        raise SosmcError(f"{name} must be {text} [{unit}], got {name}={value!r}")
+        raise SosmcError(f"{name} must be a finite number ({bound.text() if bound else text}) [{unit}], "
+                         f"got {name}={shown}")  # fmt: skip
+    if bound is None:
+        if not ok(v):
+            raise SosmcError(f"{name} must be {text} [{unit}], got {name}={shown}")
+        return v
+    if not ok(v) and not (bound.zero and v == 0.0):
+        raise SosmcError(f"{name} must be {text} [{unit}], got {name}={shown} (allowed: {bound.text()})")
+    if not bound.ok(v):
+        raise SosmcError(f"{name} must be {bound.within()} [{unit}], got {name}={shown}")
     return v
+
+
+def _show(value: object) -> str:
+    """``repr(value)`` for a message; an int too long to print (Python refuses over 4300 digits) by its size."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 1000:
+        return f"<an integer of about {int(value.bit_length() * math.log10(2)) + 1} digits>"
+    try:
+        return repr(value)
+    except ValueError:  # e.g. a container holding such an int
+        return f"<a {type(value).__name__} too large to print>"
 
 
 def _check_int(name: str, value: object, what: str) -> int:
     """``value`` as an int (Python or numpy integer, never bool or float); TypeError otherwise."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an int ({what}), got {name}={value!r} of type {type(value).__name__}")
+        raise TypeError(f"{name} must be an int ({what}), got {name}={_show(value)} of type {type(value).__name__}")
     return int(value)
 
 
+def _check_int_feature(name: str, value: object, what: str) -> int:
+    """An int feature's ``value`` as an int: a Python or numpy integer, or an integral float (``-1.0`` from JSON
+    or ``np.float64(-1.0)`` from numpy); TypeError for a bool, a string or a float that is not a whole number."""
+    if isinstance(value, (float, np.floating)) and not isinstance(value, bool):
+        if math.isfinite(value) and float(value).is_integer():
+            return int(value)
+        raise TypeError(f"{name} must be an int, a whole number ({what}), got {name}={value!r}")
+    return _check_int(name, value, what)
+
+
 def _check_direction(name: str, value: object) -> int:
-    d = _check_int(name, value, "+1 counter-clockwise or -1 clockwise")
+    d = _check_int_feature(name, value, "+1 counter-clockwise or -1 clockwise")
     if d not in (1, -1):
-        raise SosmcError(f"{name} must be +1 (counter-clockwise) or -1 (clockwise), got {name}={value!r}")
+        raise SosmcError(f"{name} must be +1 (counter-clockwise) or -1 (clockwise), got {name}={_show(value)}")
     return d
 
 
@@ -153,9 +273,9 @@ class JointMotor:
     k_m: float = _MP.k_m  #: torque constant [N m/A], > 0
     J_m: float = _MP.J_m  #: rotor inertia [kg m^2], > 0
 
-    _FIELD_RULES: ClassVar[dict[str, tuple[str, str]]] = {
-        "i": ("m or 1", "pos"), "R": ("Ohm", "pos"), "L": ("H", "pos"), "k_m": ("N m/A", "pos"),
-        "J_m": ("kg m^2", "pos"),
+    _FIELD_RULES: ClassVar[dict[str, tuple[str, str | Bound]]] = {
+        "i": ("m or 1", BOUNDS["motor.i"]), "R": ("Ohm", BOUNDS["motor.R"]), "L": ("H", BOUNDS["motor.L"]),
+        "k_m": ("N m/A", BOUNDS["motor.k_m"]), "J_m": ("kg m^2", BOUNDS["motor.J_m"]),
     }  # fmt: skip
 
     def __post_init__(self) -> None:
@@ -173,12 +293,12 @@ class JointMotor:
 
     def with_tau_e(self, tau_e: float) -> JointMotor:
         """A copy with electrical time constant ``tau_e`` [s], by changing ``L`` only (SPEC section 1)."""
-        tau_e = _check_float("tau_e", tau_e, "s", "pos")
+        tau_e = _check_float("tau_e", tau_e, "s", BOUNDS["motor.tau_e"])
         return dataclasses.replace(self, L=tau_e * self.R)
 
     def with_tau_m(self, tau_m: float) -> JointMotor:
         """A copy with mechanical time constant ``tau_m`` [s], by changing ``k_m`` only (SPEC section 1)."""
-        tau_m = _check_float("tau_m", tau_m, "s", "pos")
+        tau_m = _check_float("tau_m", tau_m, "s", BOUNDS["motor.tau_m"])
         return dataclasses.replace(self, k_m=math.sqrt(self.J_m * self.R / tau_m))
 
 
@@ -193,8 +313,9 @@ class Friction:
     F_c: float = 0.0  #: Coulomb level [N, N m], >= 0
     v_s: float = DEFAULT_V_S  #: smoothing velocity of the Coulomb term [m/s, rad/s], > 0
 
-    _FIELD_RULES: ClassVar[dict[str, tuple[str, str]]] = {
-        "F_v": ("N s/m or N m s/rad", "nonneg"), "F_c": ("N or N m", "nonneg"), "v_s": ("m/s or rad/s", "pos"),
+    _FIELD_RULES: ClassVar[dict[str, tuple[str, str | Bound]]] = {
+        "F_v": ("N s/m or N m s/rad", BOUNDS["friction.F_v"]), "F_c": ("N or N m", BOUNDS["friction.F_c"]),
+        "v_s": ("m/s or rad/s", BOUNDS["friction.v_s"]),
     }  # fmt: skip
 
     def __post_init__(self) -> None:
@@ -210,8 +331,9 @@ class Disturbance:
     f_d: float = 0.0  #: frequency of the sinusoid [Hz], >= 0
     p_d: float = 0.0  #: phase of the sinusoid [rad]
 
-    _FIELD_RULES: ClassVar[dict[str, tuple[str, str]]] = {
-        "d0": ("N or N m", "real"), "d1": ("N or N m", "real"), "f_d": ("Hz", "nonneg"), "p_d": ("rad", "real"),
+    _FIELD_RULES: ClassVar[dict[str, tuple[str, str | Bound]]] = {
+        "d0": ("N or N m", BOUNDS["disturbance.d0"]), "d1": ("N or N m", BOUNDS["disturbance.d1"]),
+        "f_d": ("Hz", BOUNDS["disturbance.f_d"]), "p_d": ("rad", BOUNDS["disturbance.p_d"]),
     }  # fmt: skip
 
     def __post_init__(self) -> None:
@@ -229,9 +351,10 @@ class Sensor:
     noise_q_dot: float = 0.0  #: noise std on the velocity [m/s, rad/s], >= 0
     quantization: float = 0.0  #: encoder resolution of the position [m, rad], >= 0
 
-    _FIELD_RULES: ClassVar[dict[str, tuple[str, str]]] = {
-        "noise_q": ("m or rad", "nonneg"), "noise_q_dot": ("m/s or rad/s", "nonneg"),
-        "quantization": ("m or rad", "nonneg"),
+    _FIELD_RULES: ClassVar[dict[str, tuple[str, str | Bound]]] = {
+        "noise_q": ("m or rad", BOUNDS["sensor.noise_q"]),
+        "noise_q_dot": ("m/s or rad/s", BOUNDS["sensor.noise_q_dot"]),
+        "quantization": ("m or rad", BOUNDS["sensor.quantization"]),
     }  # fmt: skip
 
     def __post_init__(self) -> None:
@@ -274,9 +397,9 @@ class CirclePath:
     direction: int = 1  #: sigma: +1 counter-clockwise, -1 clockwise
     phase: float = 0.0  #: start phase p0 [rad]
 
-    _FIELD_RULES: ClassVar[dict[str, tuple[str, str]]] = {
-        "x_c": ("m", "real"), "y_c": ("m", "real"), "radius": ("m", "pos"), "period": ("s", "pos"),
-        "direction": ("1", "sign"), "phase": ("rad", "real"),
+    _FIELD_RULES: ClassVar[dict[str, tuple[str, str | Bound]]] = {
+        "x_c": ("m", BOUNDS["path.x_c"]), "y_c": ("m", BOUNDS["path.y_c"]), "radius": ("m", BOUNDS["path.radius"]),
+        "period": ("s", BOUNDS["path.period"]), "direction": ("1", "sign"), "phase": ("rad", BOUNDS["path.phase"]),
     }  # fmt: skip
 
     def __post_init__(self) -> None:
@@ -305,9 +428,9 @@ class FigureEightPath:
     height: float = 0.25  #: half-height in y [m], > 0
     period: float = 2.0  #: duration of one full figure [s], > 0
 
-    _FIELD_RULES: ClassVar[dict[str, tuple[str, str]]] = {
-        "x_c": ("m", "real"), "y_c": ("m", "real"), "width": ("m", "pos"), "height": ("m", "pos"),
-        "period": ("s", "pos"),
+    _FIELD_RULES: ClassVar[dict[str, tuple[str, str | Bound]]] = {
+        "x_c": ("m", BOUNDS["path.x_c"]), "y_c": ("m", BOUNDS["path.y_c"]), "width": ("m", BOUNDS["path.width"]),
+        "height": ("m", BOUNDS["path.height"]), "period": ("s", BOUNDS["path.period"]),
     }  # fmt: skip
 
     def __post_init__(self) -> None:
@@ -342,10 +465,10 @@ class LissajousPath:
     p_y: float = 0.0  #: y phase [rad]
     period: float = 2.0  #: duration of one revolution [s], > 0
 
-    _FIELD_RULES: ClassVar[dict[str, tuple[str, str]]] = {
-        "x_c": ("m", "real"), "y_c": ("m", "real"), "a_x": ("m", "real"), "a_y": ("m", "real"),
-        "w_x": ("rad/s", "real"), "w_y": ("rad/s", "real"), "p_x": ("rad", "real"), "p_y": ("rad", "real"),
-        "period": ("s", "pos"),
+    _FIELD_RULES: ClassVar[dict[str, tuple[str, str | Bound]]] = {
+        "x_c": ("m", BOUNDS["path.x_c"]), "y_c": ("m", BOUNDS["path.y_c"]), "a_x": ("m", BOUNDS["path.a_x"]),
+        "a_y": ("m", BOUNDS["path.a_y"]), "w_x": ("rad/s", BOUNDS["path.w_x"]), "w_y": ("rad/s", BOUNDS["path.w_y"]),
+        "p_x": ("rad", BOUNDS["path.p_x"]), "p_y": ("rad", BOUNDS["path.p_y"]), "period": ("s", BOUNDS["path.period"]),
     }  # fmt: skip
 
     def __post_init__(self) -> None:
@@ -354,6 +477,13 @@ class LissajousPath:
     def trajectory(self) -> Lissajous:
         """The path object."""
         return Lissajous(self.x_c, self.y_c, self.a_x, self.a_y, self.w_x, self.w_y, self.p_x, self.p_y, self.period)
+
+    def extent(self, duration: float) -> float:
+        """The larger side of the path's bounding box over ``[0, duration]`` [m] (2**16 + 1 samples): 0 for a
+        path that stands still (both amplitudes 0, or no frequency where the amplitude is not)."""
+        t = np.linspace(0.0, duration, 2**16 + 1)
+        (x, y), _, _ = self.trajectory().cartesian(t)
+        return float(max(np.ptp(x), np.ptp(y)))
 
     def r_range(self, duration: float) -> tuple[float, float]:
         """A guaranteed enclosure of ``r_d`` over ``[0, duration]`` [m] (dense sampling plus a speed bound)."""
@@ -383,9 +513,7 @@ class CustomPath:
     def __post_init__(self) -> None:
         if not isinstance(self.path, CartesianPath):
             raise TypeError(f"CustomPath needs a CartesianPath, got {type(self.path).__name__}")
-        check_real("path.period", self.path.period, "s")
-        if not (math.isfinite(self.path.period) and self.path.period > 0):
-            raise SosmcError(f"path.period must be finite and > 0 [s], got path.period={self.path.period!r}")
+        _check_float("path.period", self.path.period, "s", BOUNDS["path.period"])
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, CustomPath) and self.path == other.path
@@ -410,32 +538,96 @@ class CustomPath:
         sampled speed times half the sample spacing (an estimate: a custom path gives no speed bound)."""
         n = 2**16 if duration > 0 else 0
         t = np.linspace(0.0, duration, n + 1)
-        (x, y), (xd, yd), _ = self.path.cartesian(t)
-        r = np.hypot(x, y)
-        margin = float(np.max(np.hypot(xd, yd))) * (duration / n) / 2.0 if n else 0.0
+        out = self.path.cartesian(t)
+        name = type(self.path).__name__
+        try:
+            parts = [np.asarray(a, dtype=np.float64) for a in out]
+        except (TypeError, ValueError):
+            parts = []
+        if len(parts) != 3 or any(a.shape != (2, n + 1) for a in parts):
+            got = [getattr(np.asarray(a, dtype=object), "shape", ()) for a in out] if isinstance(out, tuple) else out
+            raise SosmcError(
+                f"custom path {name}: cartesian(t) must return (p, p_dot, p_ddot), each an array of shape "
+                f"(2,) + t.shape = (2, {n + 1}) for t of shape ({n + 1},), got {_short(got)}"
+            )
+        if not all(np.all(np.isfinite(a)) for a in parts):
+            raise SosmcError(f"custom path {name}: cartesian(t) is not finite on [0, {duration:g}] s")
+        (x, y), (xd, yd), _ = parts
+        with np.errstate(over="ignore"):
+            r = np.hypot(x, y)
+            margin = float(np.max(np.hypot(xd, yd))) * (duration / n) / 2.0 if n else 0.0
         return float(np.min(r)) - margin, float(np.max(r)) + margin
+
+
+def _short(value: Any, n: int = 120) -> str:
+    """``repr(value)`` cut to ``n`` characters (for messages)."""
+    text = _show(value)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def _flipped(path: Lissajous) -> Lissajous:
+    """The same path with exact sign flips (``sin`` is odd, ``cos`` even: the samples are equal bit for bit):
+    ``(a_y, w_y, p_y) -> -(a_y, w_y, p_y)`` if ``a_y < 0``, then ``(w_x, p_x) -> -(w_x, p_x)`` if that makes
+    ``w_x == w_y``. A clockwise circle written ``Lissajous(a_y=-0.25)`` becomes ``CirclePath(direction=-1)``'s."""
+    a_y, w_y, p_y, w_x, p_x = path.a_y, path.w_y, path.p_y, path.w_x, path.p_x
+    if a_y < 0:  # 0.0 - x is -x exactly, and 0.0 (not -0.0) for x = 0
+        a_y, w_y, p_y = 0.0 - a_y, 0.0 - w_y, 0.0 - p_y
+    if w_x != w_y and w_x == -w_y:
+        w_x, p_x = 0.0 - w_x, 0.0 - p_x
+    return dataclasses.replace(path, a_y=a_y, w_y=w_y, p_y=p_y, w_x=w_x, p_x=p_x)
+
+
+def _spec_of(path: Lissajous) -> PathSpec | None:
+    """The circle or figure-eight kind whose ``trajectory()`` equals ``path`` exactly, else None."""
+    w_sign = 1 if path.w_x >= 0 else -1
+    candidates: list[Callable[[], PathSpec]] = [
+        lambda: CirclePath(path.x_c, path.y_c, path.a_x, path.period, w_sign, path.p_x),
+        lambda: FigureEightPath(path.x_c, path.y_c, path.a_x, path.a_y, path.period),
+    ]
+    for make in candidates:
+        try:
+            spec = make()
+        except (SosmcError, TypeError):
+            continue
+        if spec.trajectory() == path:
+            return spec
+    return None
 
 
 def path_spec(path: CartesianPath) -> PathSpec | CustomPath:
     """The context path of a path object: the circle, figure-eight or Lissajous kind whose
     ``trajectory()`` equals ``path`` exactly (so the reference table is the same bit for bit), else a
-    :class:`CustomPath`."""
+    :class:`CustomPath`.
+
+    A Lissajous that is a circle or a figure eight up to exact sign flips (``Lissajous(a_y=-0.25)``: the
+    clockwise circle) is that kind (``CirclePath(direction=-1)``): its reference table is the same bit for bit.
+    """
     if isinstance(path, Lissajous):
-        w_sign = 1 if path.w_x >= 0 else -1
-        candidates: list[Callable[[], PathSpec]] = [
-            lambda: CirclePath(path.x_c, path.y_c, path.a_x, path.period, w_sign, path.p_x),
-            lambda: FigureEightPath(path.x_c, path.y_c, path.a_x, path.a_y, path.period),
-            lambda: LissajousPath(path.x_c, path.y_c, path.a_x, path.a_y, path.w_x, path.w_y, path.p_x, path.p_y,
-                                  path.period),
-        ]  # fmt: skip
-        for make in candidates:
-            try:
-                spec = make()
-            except (SosmcError, TypeError):
-                continue
-            if spec.trajectory() == path:
+        for obj in (path, _flipped(path)):
+            spec = _spec_of(obj)
+            if spec is not None:
                 return spec
+        try:
+            return LissajousPath(path.x_c, path.y_c, path.a_x, path.a_y, path.w_x, path.w_y, path.p_x, path.p_y,
+                                 path.period)  # fmt: skip
+        except (SosmcError, TypeError):
+            pass
     return CustomPath(path)
+
+
+def canonical_path(path: PathSpec | CustomPath) -> PathSpec | CustomPath:
+    """The one form of all paths equal to ``path`` bit for bit: a Lissajous (or custom Lissajous) that is a circle
+    or a figure eight becomes that kind, other Lissajous paths get the sign flips of :func:`path_spec`.
+
+    Context equality and :meth:`ContextSpace.contains` compare paths in this form, so that
+    ``LissajousPath(a_y=-0.25)`` equals ``CirclePath(direction=-1)``.
+    """
+    traj = path.trajectory()
+    if isinstance(path, CirclePath) or not isinstance(traj, Lissajous):
+        return path
+    spec = path_spec(_flipped(traj))
+    return path if isinstance(spec, CustomPath) else spec
+
 
 # --------------------------------------------------------------------------------------------------
 # the context
@@ -447,15 +639,16 @@ _GROUPS: dict[str, type] = {
     "disturbance_r": Disturbance, "disturbance_phi": Disturbance, "sensor_r": Sensor, "sensor_phi": Sensor,
 }  # fmt: skip
 #: vector fields -> (component names, units, rule)
-_VECTORS: dict[str, tuple[tuple[str, ...], tuple[str, ...], str]] = {
-    "u_max": (JOINTS, ("N", "N m"), "pos"),
-    "dq0": (JOINTS, ("m", "rad"), "real"),
-    "q_dot0": (JOINTS, ("m/s", "rad/s"), "real"),
-    "theta_hat0": (("theta1", "theta2", "theta3"), ("kg", "kg m", "kg m^2"), "real"),
+_VECTORS: dict[str, tuple[tuple[str, ...], tuple[str, ...], Bound]] = {
+    "u_max": (JOINTS, ("N", "N m"), BOUNDS["u_max"]),
+    "dq0": (JOINTS, ("m", "rad"), BOUNDS["dq0"]),
+    "q_dot0": (JOINTS, ("m/s", "rad/s"), BOUNDS["q_dot0"]),
+    "theta_hat0": (("theta1", "theta2", "theta3"), ("kg", "kg m", "kg m^2"), BOUNDS["theta_hat0"]),
 }
-_SCALARS: dict[str, tuple[str, str]] = {
-    "theta1": ("kg", "pos"), "theta2": ("kg m", "real"), "theta3": ("kg m^2", "pos"), "payload": ("kg", "nonneg"),
-    "Ts": ("s", "pos"), "n_revolutions": ("revolutions", "pos"),
+_SCALARS: dict[str, tuple[str, Bound]] = {
+    "theta1": ("kg", BOUNDS["theta1"]), "theta2": ("kg m", BOUNDS["theta2"]), "theta3": ("kg m^2", BOUNDS["theta3"]),
+    "payload": ("kg", BOUNDS["payload"]), "Ts": ("s", BOUNDS["Ts"]),
+    "n_revolutions": ("revolutions", BOUNDS["n_revolutions"]),
 }  # fmt: skip
 
 
@@ -501,8 +694,10 @@ class Context:
     Notes
     -----
     Validated on construction (each message names the feature, the value and the valid range):
-    every number finite; the signs above; the episode has ``1 <= n_steps <= MAX_EPISODE_STEPS``
-    samples; the path keeps ``r_d > R_MIN`` over the episode; the inertia
+    every float feature in its physical range (:data:`BOUNDS`, docs/contexts.md's feature table); at least
+    :data:`MIN_SAMPLES_PER_REVOLUTION` samples per revolution and per oscillation of a Lissajous coordinate;
+    the episode has ``1 <= n_steps <= MAX_EPISODE_STEPS`` samples; a path spans at least
+    :data:`MIN_PATH_SIZE` and keeps ``R_MIN < r_d <= R_MAX`` over the episode; the inertia
     ``theta1_total r^2 - 2 theta2 r + theta3 > 0`` over the path's range of ``r`` and at ``r(0)`` (a
     quadratic in ``r``: its minimum over the range is checked exactly, the range itself is exact
     for a circle and a rigorous enclosure for the other paths); ``delay < n_steps``.
@@ -541,12 +736,15 @@ class Context:
         for name, (parts, units, rule) in _VECTORS.items():
             value = getattr(self, name)
             if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
-                raise TypeError(f"{name} must be a sequence of {len(parts)} numbers, got {name}={value!r}")
+                raise TypeError(f"{name} must be a sequence of {len(parts)} numbers, got {name}={_short(value)}")
             if len(value) != len(parts):
-                raise SosmcError(f"{name} must have {len(parts)} entries ({', '.join(parts)}), got {name}={value!r}")
+                raise SosmcError(
+                    f"{name} must have {len(parts)} entries ({', '.join(parts)}), got {name}={_short(value)}"
+                )
             vals = tuple(_check_float(f"{name}.{p}", v, u, rule) for p, v, u in zip(parts, value, units, strict=True))
             object.__setattr__(self, name, vals)
-        object.__setattr__(self, "delay", _check_int("delay", self.delay, "measurement delay in samples"))
+        object.__setattr__(self, "delay", _check_int_feature("delay", self.delay, "measurement delay in samples"))
+        self._check_sampling()
         self._check_episode()
         self._check_workspace()
         if not 0 <= self.delay < self.n_steps:
@@ -557,6 +755,33 @@ class Context:
 
     # ---- validation parts ----------------------------------------------------------------------
 
+    def _check_sampling(self) -> None:
+        """At least :data:`MIN_SAMPLES_PER_REVOLUTION` samples per revolution, and per oscillation of each
+        coordinate of a Lissajous or figure-eight path (a figure eight's x runs at twice its frequency)."""
+        n_min = MIN_SAMPLES_PER_REVOLUTION
+        period = self.path.period
+        spr = period / self.Ts
+        if not spr >= n_min:
+            raise SosmcError(
+                f"Ts={self.Ts!r} s gives {spr:.6g} samples per revolution of the path (path.period={period!r} s): "
+                f"a task needs at least {n_min}, Ts <= path.period / {n_min} = {period / n_min:.6g} s"
+            )
+        if isinstance(self.path, LissajousPath):
+            w_max = 2.0 * math.pi / (n_min * self.Ts)
+            for name in ("w_x", "w_y"):
+                w = getattr(self.path, name)
+                if not abs(w) <= w_max:
+                    raise SosmcError(
+                        f"path.{name}={w!r} rad/s is sampled fewer than {n_min} times per oscillation at "
+                        f"Ts={self.Ts!r} s: |path.{name}| must be <= 2 pi / ({n_min} Ts) = {w_max:.6g} rad/s"
+                    )
+        elif isinstance(self.path, FigureEightPath) and not spr >= 2 * n_min:
+            raise SosmcError(
+                f"path.period={period!r} s of a figure eight gives {spr / 2:.6g} samples per oscillation of x (twice "
+                f"the path's frequency) at Ts={self.Ts!r} s: it needs path.period >= {2 * n_min} Ts = "
+                f"{2 * n_min * self.Ts:.6g} s"
+            )
+
     def _check_episode(self) -> None:
         what = f"n_revolutions={self.n_revolutions} of a path of period {self.path.period} s at Ts={self.Ts} s"
         check_episode_steps(self.n_revolutions * self.path.period / self.Ts, what)
@@ -565,13 +790,29 @@ class Context:
 
     def _check_workspace(self) -> None:
         duration = self.n_steps * self.Ts
+        if isinstance(self.path, LissajousPath):
+            size = self.path.extent(duration)
+            if not size >= MIN_PATH_SIZE:
+                raise SosmcError(
+                    f"the path is a point: it spans {size:.6g} m over the episode for {_path_text(self.path)}; "
+                    f"a path must span at least {MIN_PATH_SIZE} m (its amplitudes a_x, a_y with a nonzero frequency)"
+                )
         lo, hi = self.path.r_range(duration)
+        if not hi <= R_MAX:
+            raise SosmcError(
+                f"the path leaves the workspace: r_d reaches {hi:.6g} m for {_path_text(self.path)}; "
+                f"the path must keep r_d <= R_MAX = {R_MAX:g} m"
+            )
         if not lo > R_MIN:
             raise SosmcError(
                 f"the path leaves the workspace: r_d reaches {lo:.6g} m for {_path_text(self.path)}; "
                 f"the path must keep r_d > {R_MIN} m (the polar reference is singular on the axis)"
             )
         r0 = float(self.path.trajectory().polar(0.0)[0][0]) + self.dq0[0]
+        if not r0 <= R_MAX:
+            raise SosmcError(
+                f"dq0.r={self.dq0[0]!r} m puts the initial radius at r(0)={r0:.6g} m; it must be <= {R_MAX:g} m"
+            )
         if not r0 > R_MIN:
             raise SosmcError(
                 f"dq0.r={self.dq0[0]!r} m puts the initial radius at r(0)={r0:.6g} m; it must be > {R_MIN} m"
@@ -585,6 +826,35 @@ class Context:
                 f"non-physical inertia: theta1 r^2 - 2 theta2 r + theta3 = {inertia:.6g} kg m^2 at r={r_star:.6g} m "
                 f"must be > 0 over the path's range r in [{lo:.6g}, {hi:.6g}] m, got theta1={self.theta1!r} kg "
                 f"(+ payload={self.payload!r} kg), theta2={self.theta2!r} kg m, theta3={self.theta3!r} kg m^2"
+            )
+
+    # ---- equality: paths in their canonical form ---------------------------------------------------
+
+    def _key(self) -> tuple[Any, ...]:
+        return tuple(canonical_path(self.path) if f.name == "path" else getattr(self, f.name) for f in fields(self))
+
+    def __eq__(self, other: object) -> bool:
+        """Equal features, the paths compared by :func:`canonical_path` (equal reference tables bit for bit):
+        ``LissajousPath(a_y=-0.25)`` is the clockwise ``CirclePath(direction=-1)``."""
+        if not isinstance(other, Context):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
+
+    def check_scored(self) -> None:
+        """Raise :class:`SosmcError` unless this task can be ranked (:data:`MIN_SCORED_REVOLUTIONS` or more).
+
+        The metric is the last full revolution (SPEC section 7); an episode shorter than one revolution has
+        none, and its metric window would hold the start transient. The constructor takes such episodes (smoke
+        tests, short rollouts); :func:`read_context_file` (every ``--context`` command) calls this.
+        """
+        if not self.n_revolutions >= MIN_SCORED_REVOLUTIONS:
+            raise SosmcError(
+                f"n_revolutions={self.n_revolutions!r} is shorter than one revolution: the metric is the last full "
+                f"revolution, which this episode does not have; a task to rank needs n_revolutions >= "
+                f"{MIN_SCORED_REVOLUTIONS:g}"
             )
 
     # ---- derived quantities ----------------------------------------------------------------------
@@ -788,6 +1058,7 @@ class Context:
         if "path.kind" in features and kind not in PATH_KINDS:
             raise SosmcError(f"path.kind must be one of {sorted(PATH_KINDS)}, got path.kind={kind!r}")
         valid = feature_names(kind) if kind in PATH_KINDS else tuple(self.features())
+        features = _expand_joint_names(features, valid)
         unknown = [n for n in features if n not in valid and n not in DERIVED_FEATURES]
         if unknown:
             raise SosmcError(_unknown_message(unknown, valid, kind))
@@ -849,9 +1120,11 @@ class Context:
             raise TypeError(f"a context dict must be a mapping, got {type(d).__name__}")
         if "context_version" not in d:
             raise SosmcError("a context dict needs a 'context_version' key")
-        if d["context_version"] != CONTEXT_VERSION:
+        version = d["context_version"]
+        if type(version) is not int or version != CONTEXT_VERSION:  # an identifier: not true, not 1.0
             raise SosmcError(
-                f"context_version {d['context_version']!r} is not supported (this is version {CONTEXT_VERSION})"
+                f"context_version {_short(version)} is not supported "
+                f"(this is version {CONTEXT_VERSION}, the JSON integer)"
             )
         kind = d.get("path.kind")
         if kind not in PATH_KINDS:
@@ -879,9 +1152,9 @@ class Context:
 def _numbers(name: str, value: Any, n: int, unit: str) -> tuple[float, ...]:
     """``value`` as ``n`` finite floats >= 0 (noise std, quantization), errors naming ``name``."""
     if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
-        raise TypeError(f"{name} must be {n} numbers [{unit}], got {name}={value!r}")
+        raise TypeError(f"{name} must be {n} numbers [{unit}], got {name}={_short(value)}")
     if len(value) != n:
-        raise SosmcError(f"{name} must be {n} values >= 0 [{unit}], got {name}={value!r}")
+        raise SosmcError(f"{name} must be {n} values >= 0 [{unit}], got {name}={_short(value)}")
     return tuple(_check_float(f"{name}[{j}]", v, unit, "nonneg") for j, v in enumerate(value))
 
 
@@ -894,13 +1167,15 @@ def read_context_file(path: str | os.PathLike[str]) -> Context:
 
     The file is the user's: it is parsed as JSON only (:meth:`Context.from_json`: every feature of its path
     kind and ``context_version``, nothing else), never executed or unpickled, and read up to
-    :data:`MAX_CONTEXT_FILE_BYTES` bytes.
+    :data:`MAX_CONTEXT_FILE_BYTES` bytes. Its task must be one to rank (:meth:`Context.check_scored`: at
+    least one revolution).
 
     Raises
     ------
     SosmcError
         One line naming the file and the problem: missing, not a regular file, unreadable, too large, not
-        UTF-8, not JSON, or not a valid context (the feature, the value and the valid range).
+        UTF-8, not JSON, not a valid context (the feature, the value and the valid range) or shorter than one
+        revolution.
     """
     p = Path(path)
     where = f"context file {str(p)!r}"
@@ -918,11 +1193,13 @@ def read_context_file(path: str | os.PathLike[str]) -> Context:
     except UnicodeDecodeError:
         raise SosmcError(f"{where} is not UTF-8 text (a context file is the JSON of Context.to_json)") from None
     try:
-        return Context.from_json(text)
+        ctx = Context.from_json(text)
+        ctx.check_scored()
     except (SosmcError, TypeError) as exc:
         raise SosmcError(f"{where}: {' '.join(str(exc).split())}") from None
     except RecursionError:
         raise SosmcError(f"{where}: JSON nested too deeply") from None
+    return ctx
 
 
 def _path_text(path: PathSpec | CustomPath) -> str:
@@ -939,6 +1216,10 @@ def _loads(text: str, what: str) -> Any:
         return json.loads(text)
     except json.JSONDecodeError as e:
         raise SosmcError(f"not a valid {what} JSON document: {e}") from e
+    except RecursionError:
+        raise SosmcError(f"not a valid {what} JSON document: nested too deeply") from None
+    except ValueError as e:  # e.g. an integer of more than 4300 digits
+        raise SosmcError(f"not a valid {what} JSON document: {e}") from None
 
 
 def _replace_group(obj: Any, feature: str, field_name: str, value: Any) -> Any:
@@ -946,28 +1227,90 @@ def _replace_group(obj: Any, feature: str, field_name: str, value: Any) -> Any:
     try:
         return dataclasses.replace(obj, **{field_name: value})
     except SosmcError as e:
-        raise SosmcError(f"{feature}={value!r} is invalid: {e}") from e
+        raise SosmcError(f"{feature}={_show(value)} is invalid: {e}") from e
     except TypeError as e:
-        raise TypeError(f"{feature}={value!r} is invalid: {e}") from e
+        raise TypeError(f"{feature}={_show(value)} is invalid: {e}") from e
+
+
+#: Both-joint groups: ``"<group>.X"`` (``"motor.tau_e"``, ``"friction.F_v"``) in :meth:`Context.replace` sets
+#: ``<group>_r.X`` and ``<group>_phi.X`` to the same value (the atlas's axes use the same names).
+JOINT_GROUPS = ("motor", "friction", "disturbance", "sensor")
+
+
+def _joint_names(valid: Sequence[str]) -> dict[str, tuple[str, str]]:
+    """Both-joint name -> the two per-joint names it sets (stored or derived features)."""
+    out: dict[str, tuple[str, str]] = {}
+    for n in (*valid, *DERIVED_FEATURES):
+        head, _, tail = n.partition(".")
+        for g in JOINT_GROUPS:
+            if head == f"{g}_r":
+                pair = (n, f"{g}_phi.{tail}")
+                if pair[1] in valid or pair[1] in DERIVED_FEATURES:
+                    out[f"{g}.{tail}"] = pair
+    return out
+
+
+def _expand_joint_names(features: Mapping[str, Any], valid: Sequence[str]) -> dict[str, Any]:
+    """``features`` with each both-joint name (``"motor.tau_e"``) replaced by its two per-joint names."""
+    joint = _joint_names(valid)
+    out: dict[str, Any] = {}
+    for name, value in features.items():
+        if name not in joint:
+            out[name] = value
+            continue
+        for t in joint[name]:
+            if t in features:
+                raise SosmcError(f"{name} and {t} cannot be given together: {name} sets {' and '.join(joint[name])}")
+            out[t] = value
+    return out
+
+
+def _suggestions(name: str, names: Sequence[str]) -> list[str]:
+    """Up to four names like ``name``: those with its last part (``tau_e`` -> ``motor_r.tau_e``), then close ones."""
+    last = name.rpartition(".")[2]
+    same = [n for n in names if n != name and n.rpartition(".")[2] == last]
+    close = difflib.get_close_matches(name, names, n=4)
+    return list(dict.fromkeys([*same, *close]))[:4]
+
+
+def _groups_text(valid: Sequence[str]) -> str:
+    """The features compactly: plain names, then ``group.*`` for dotted ones."""
+    out: list[str] = []
+    for n in valid:
+        head, dot, _ = n.partition(".")
+        item = f"{head}.*" if dot else n
+        if item not in out:
+            out.append(item)
+    return ", ".join(out)
 
 
 def _unknown_message(unknown: list[str], valid: Sequence[str], kind: str) -> str:
+    joint = _joint_names(valid)
+    names = [*joint, *valid, *DERIVED_FEATURES]
     parts = []
     for n in unknown:
         if n in DERIVED_FEATURES:  # e.g. "alpha" in a stored dict
             parts.append(f"{n!r} (a derived feature: replace() and ContextSpace take it, a context dict stores "
                          f"{DERIVED_FEATURES[n].sets_prefix!r} instead)")  # fmt: skip
             continue
-        close = difflib.get_close_matches(n, [*valid, *DERIVED_FEATURES], n=3)
-        hint = f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""
+        if n in joint:  # a both-joint name where one feature is needed (a ContextSpace range, a stored dict)
+            parts.append(f"{n!r} (a both-joint name: Context.replace takes it; here give {' and '.join(joint[n])})")
+            continue
+        close = _suggestions(n, names)
+        hint = ""
+        if close:
+            texts = [f"{c!r} (both joints)" if c in joint else repr(c) for c in close]
+            hint = f" (did you mean {', '.join(texts[:-1]) + ' or ' if len(texts) > 1 else ''}{texts[-1]}?)"
         other = [k for k in PATH_KINDS if k != kind and n in feature_names(k)]
         if other:
             hint += f" ({n!r} is a feature of path.kind {' or '.join(map(repr, other))}, not of {kind!r})"
         parts.append(f"{n!r}{hint}")
-    return (
-        f"unknown context feature {', '.join(parts)}. Valid features (path.kind={kind!r}): {list(valid)}; "
-        f"derived: {list(DERIVED_FEATURES)}"
-    )
+    head = unknown[0].partition(".")[0] if len(unknown) == 1 else ""
+    group = [n for n in valid if n.partition(".")[0] == head and "." in n]
+    both = ", ".join(f"{g}.*" for g in JOINT_GROUPS)
+    listing = (f"the features of {head}: {group}" if group else
+               f"the features (path.kind={kind!r}): {_groups_text(valid)}; both joints: {both}")  # fmt: skip
+    return f"unknown context feature {', '.join(parts)}; {listing} (all: feature_names(), docs/contexts.md)"
 
 
 def feature_names(kind: str = "circle") -> tuple[str, ...]:
@@ -999,7 +1342,7 @@ class DerivedFeature(NamedTuple):
 
 
 def _set_alpha(ctx: Context, alpha: float) -> dict[str, Any]:
-    a = _check_float("alpha", alpha, "1", "pos")
+    a = _check_float("alpha", alpha, "1", BOUNDS["alpha"])
     return {"theta_hat0": tuple(a * n for n in THETA_HAT_NOMINAL)}
 
 
@@ -1023,9 +1366,9 @@ def _derived_motor(ctx: Context, name: str, which: str, value: float) -> JointMo
     try:
         return motor.with_tau_e(value) if which == "tau_e" else motor.with_tau_m(value)
     except SosmcError as e:
-        raise SosmcError(f"{name}.{which}={value!r} is invalid: {e}") from e
+        raise SosmcError(f"{name}.{which}={_show(value)} is invalid: {e}") from e
     except TypeError as e:
-        raise TypeError(f"{name}.{which}={value!r} is invalid: {e}") from e
+        raise TypeError(f"{name}.{which}={_show(value)} is invalid: {e}") from e
 
 
 def _apply_derived(ctx: Context, derived: Mapping[str, Any]) -> dict[str, Any]:
@@ -1065,13 +1408,47 @@ class Feature(NamedTuple):
     path_kind: str | None = None  #: the path kind this feature belongs to (None: every context)
 
 
+def bound_of(name: str) -> Bound | None:
+    """The :data:`BOUNDS` entry of the stored or derived float feature ``name`` (None for an int or str feature)."""
+    head, _, tail = name.partition(".")
+    for g in JOINT_GROUPS:
+        if head in (f"{g}_r", f"{g}_phi"):
+            return BOUNDS.get(f"{g}.{tail}")
+    return BOUNDS.get(head if head in _VECTORS else name)
+
+
+#: What a feature's range does not say: the rules across features (``Context`` Notes).
+_VALID_NOTES = {
+    "Ts": f", <= path.period / {MIN_SAMPLES_PER_REVOLUTION}",
+    "n_revolutions": f", n_steps <= 10**6; >= {MIN_SCORED_REVOLUTIONS:g} to rank (every --context command)",
+    "dq0.r": f"; {R_MIN} < r(0) <= {R_MAX:g}",
+    "path.period": f", >= {MIN_SAMPLES_PER_REVOLUTION} Ts",
+    "path.period@figure_eight": f", >= {2 * MIN_SAMPLES_PER_REVOLUTION} Ts",
+    "path.w_x": f", <= 2 pi / ({MIN_SAMPLES_PER_REVOLUTION} Ts) in size",
+    "path.w_y": f", <= 2 pi / ({MIN_SAMPLES_PER_REVOLUTION} Ts) in size",
+    "path.a_x": f"; the path spans >= {MIN_PATH_SIZE} m",
+    "path.a_y": f"; the path spans >= {MIN_PATH_SIZE} m",
+    "path.x_c": f"; {R_MIN} < r_d <= {R_MAX:g}",
+    "path.y_c": f"; {R_MIN} < r_d <= {R_MAX:g}",
+}
+
+
+def _valid_text(name: str, given: str, kind: str | None = None) -> str:
+    """The feature table's "Valid" cell: the :data:`BOUNDS` range and the cross-feature rule, else ``given``."""
+    bound = bound_of(name)
+    if bound is None:
+        return given
+    note = _VALID_NOTES.get(f"{name}@{kind}", _VALID_NOTES.get(name, ""))
+    return bound.text() + note
+
+
 def _build_features() -> dict[str, Feature]:
     ctx = Context()
     d = ctx.features()
     t: dict[str, Feature] = {}
 
     def add(name: str, symbol: str, unit: str, valid: str, meaning: str, enters: str) -> None:
-        t[name] = Feature(symbol, unit, d[name], valid, meaning, enters)
+        t[name] = Feature(symbol, unit, d[name], _valid_text(name, valid), meaning, enters)
 
     add("theta1", "theta1", "kg", "> 0", "effective radial mass (Table 2)", "H_11 = theta1; H_22, C via theta1 r")
     add("theta2", "theta2", "kg m", "finite", "first mass moment of the arm", "H_22, C via -2 theta2 r, theta2")
@@ -1109,7 +1486,7 @@ def _build_features() -> dict[str, Feature]:
             "Gaussian noise added to the measurement when it is taken")  # fmt: skip
         add(f"{se}.quantization", f"Delta_{j}", u["q"], ">= 0", f"encoder resolution of {j} (0: none)",
             "measured position rounded to a multiple of Delta after the noise")  # fmt: skip
-    add("delay", "d", "samples", "int, 0 .. n_steps - 1", "measurement delay",
+    add("delay", "d", "samples", "whole number, 0 .. n_steps - 1", "measurement delay",
         "at sample k the controller receives the measurement of sample max(k - d, 0) (SPEC 7)")  # fmt: skip
     for j in JOINTS:
         u = units_j[j]
@@ -1128,7 +1505,7 @@ def _build_features() -> dict[str, Feature]:
     circle = {
         "x_c": ("x_c", "m", "finite", "centre x"), "y_c": ("y_c", "m", "finite", "centre y"),
         "radius": ("rho", "m", "> 0", "radius"), "period": ("P", "s", "> 0", "duration of one revolution"),
-        "direction": ("sigma", "1", "+1 or -1", "+1 counter-clockwise, -1 clockwise"),
+        "direction": ("sigma", "1", "+1 or -1 (whole numbers: 1.0 too)", "+1 counter-clockwise, -1 clockwise"),
         "phase": ("p0", "rad", "finite", "start phase"),
     }  # fmt: skip
     eight = {
@@ -1152,9 +1529,9 @@ def _build_features() -> dict[str, Feature]:
     for kind, rows in (("circle", circle), ("figure_eight", eight), ("lissajous", liss)):
         defaults = PATH_KINDS[kind]()
         for f_name, (symbol, unit, valid, meaning) in rows.items():
-            t[f"path.{f_name}@{kind}"] = Feature(
-                symbol, unit, getattr(defaults, f_name), valid, meaning, enters[kind], kind
-            )
+            default = getattr(defaults, f_name)
+            valid = _valid_text(f"path.{f_name}", valid, kind)
+            t[f"path.{f_name}@{kind}"] = Feature(symbol, unit, default, valid, meaning, enters[kind], kind)
     add("n_revolutions", "-", "revolutions", "> 0", "episode length",
         "n_steps = round(n_revolutions * period / Ts) samples; the metric is the last revolution")  # fmt: skip
     return t
@@ -1296,6 +1673,11 @@ def _stream(seed: int, name: str) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, key])))
 
 
+#: Most contexts :meth:`ContextSpace.sample` draws in one call (10**5 validated contexts take minutes and
+#: some hundred MB; the suites draw at most 64 per set, ``tune --draws`` at most 4096).
+MAX_SAMPLES = 10**5
+
+
 class ContextSpace:
     """Per-feature ranges over a base context: a box of contexts, sampled reproducibly.
 
@@ -1388,19 +1770,25 @@ class ContextSpace:
         Parameters
         ----------
         n : int
-            Number of contexts, >= 0.
+            Number of contexts, ``0 <= n <=`` :data:`MAX_SAMPLES`.
         seed : int
             Seed, >= 0.
 
         Raises
         ------
         SosmcError
-            If a drawn context is invalid (no resampling), naming the sample and the rule.
+            If a drawn context is invalid (no resampling), naming the sample and the rule; if ``n`` is
+            above :data:`MAX_SAMPLES`.
         """
         n = _check_int("n", n, "number of contexts")
         seed = _check_int("seed", seed, "seed of the draw")
         if n < 0 or seed < 0:
             raise SosmcError(f"n and seed must be >= 0, got n={n}, seed={seed}")
+        if n > MAX_SAMPLES:
+            raise SosmcError(
+                f"n={n} contexts is more than MAX_SAMPLES={MAX_SAMPLES} in one call (each is a validated object): "
+                "draw in chunks, sample(n, seed) is a prefix of sample(m, seed) for n < m"
+            )
         draws = {
             name: [dist.draw(float(u)) for u in _stream(seed, name).random(n)] for name, dist in self._ranges.items()
         }
@@ -1420,8 +1808,11 @@ class ContextSpace:
         """Why ``context`` is not in the space: one line per feature outside its range or unequal to a fixed one."""
         if not isinstance(context, Context):
             raise TypeError(f"context must be a Context, got {type(context).__name__}")
-        if context.path.kind != self._base.path.kind:
-            return [f"path.kind={context.path.kind!r} differs from the space's {self._base.path.kind!r}"]
+        if context.path.kind != self._base.path.kind:  # the same path written as another kind counts as that kind
+            canon = canonical_path(context.path)
+            if canon.kind != self._base.path.kind:
+                return [f"path.kind={context.path.kind!r} differs from the space's {self._base.path.kind!r}"]
+            context = dataclasses.replace(context, path=canon)
         out = []
         derived = [d for d in self._ranges if d in DERIVED_FEATURES]
         free = {n for n in context.features() for d in derived if DERIVED_FEATURES[d].sets(n)}
@@ -1493,23 +1884,31 @@ def _convert(name: str, value: Any, ftype: type) -> Any:
         check_real(name, value, "feature unit")
         return float(value)
     if ftype is int:
-        return _check_int(name, value, "an int feature")
+        return _check_int_feature(name, value, "an int feature")
     if not isinstance(value, str):
-        raise TypeError(f"{name} takes strings, got {value!r}")
+        raise TypeError(f"{name} takes strings, got {_short(value)}")
     return value
 
 
 _CIRCLE_DEFAULTS: dict[str, Any] = Context().features()
 
 __all__ = [
+    "BOUNDS",
     "CONTEXT_SPACE_VERSION",
     "CONTEXT_VERSION",
     "DERIVED_FEATURES",
     "DERIVED_RTOL",
     "FEATURES",
+    "JOINT_GROUPS",
     "MAX_CONTEXT_FILE_BYTES",
+    "MAX_SAMPLES",
+    "MIN_PATH_SIZE",
+    "MIN_SAMPLES_PER_REVOLUTION",
+    "MIN_SCORED_REVOLUTIONS",
     "PATH_KINDS",
+    "R_MAX",
     "R_MIN",
+    "Bound",
     "Choice",
     "CirclePath",
     "Context",
@@ -1525,6 +1924,8 @@ __all__ = [
     "LogUniform",
     "Sensor",
     "Uniform",
+    "bound_of",
+    "canonical_path",
     "feature_info",
     "feature_names",
     "path_spec",
