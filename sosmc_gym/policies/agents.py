@@ -45,12 +45,14 @@ raises :class:`~sosmc_gym.errors.SosmcError` with a one-line message naming the 
 from __future__ import annotations
 
 import argparse
+import collections
 import hashlib
 import importlib.util
 import io
 import json
 import math
 import os
+import pickle
 import sys
 import zipfile
 import zlib
@@ -848,6 +850,65 @@ def vecnormalize_beside(model_path: str | Path) -> Path | None:
     return None
 
 
+class _SavedObject:
+    """What a ``vecnormalize.pkl`` holds in place of a class of SB3, Gymnasium or numpy's random module: its saved
+    attributes only (built without the class, so none of its code runs)."""
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> _SavedObject:
+        return object.__new__(cls)
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:  # called as a reconstructor: nothing to do
+        pass
+
+    def __setstate__(self, state: Any) -> None:
+        if isinstance(state, tuple) and len(state) == 2:  # (state, slotstate)
+            state, slots = state
+            if isinstance(slots, dict):
+                self.__dict__.update(slots)
+        if isinstance(state, dict):
+            self.__dict__.update(state)
+
+
+def _numpy_pickle_globals() -> dict[tuple[str, str], Any]:
+    """The numpy callables a pickled array, dtype or scalar is rebuilt with (data only: they run no saved code)."""
+    try:
+        from numpy._core import multiarray
+    except ImportError:  # numpy < 2
+        from numpy.core import multiarray  # type: ignore[no-redef]
+    out: dict[tuple[str, str], Any] = {("numpy", "ndarray"): np.ndarray, ("numpy", "dtype"): np.dtype}
+    for module in ("numpy.core.multiarray", "numpy._core.multiarray"):
+        out[(module, "_reconstruct")] = multiarray._reconstruct
+        out[(module, "scalar")] = multiarray.scalar
+    return out
+
+
+#: Classes a saved ``VecNormalize`` refers to that are read as :class:`_SavedObject` (their attributes only).
+_VECNORMALIZE_CLASSES = {
+    ("stable_baselines3.common.vec_env.vec_normalize", "VecNormalize"),
+    ("stable_baselines3.common.running_mean_std", "RunningMeanStd"),
+}
+#: Modules whose classes a saved ``VecNormalize``'s spaces and random generators refer to, read likewise.
+_VECNORMALIZE_DATA_MODULES = ("gymnasium.spaces.", "numpy.random.")
+
+
+class _VecNormalizeUnpickler(pickle.Unpickler):
+    """An allow-list unpickler for ``vecnormalize.pkl``: it rebuilds numpy arrays, dtypes and scalars, builtin
+    containers and numbers, and the attributes of the few classes a saved ``VecNormalize`` holds (SB3's
+    ``VecNormalize`` and ``RunningMeanStd``, Gymnasium's spaces, numpy's random generators) without their code;
+    any other global (``os.system``, ``builtins.eval``, ...) is refused before anything calls it."""
+
+    def find_class(self, module: str, name: str) -> Any:
+        allowed = _numpy_pickle_globals()
+        if (module, name) in allowed:
+            return allowed[(module, name)]
+        if (module, name) == ("collections", "OrderedDict"):
+            return collections.OrderedDict
+        if (module, name) in _VECNORMALIZE_CLASSES or module.startswith(_VECNORMALIZE_DATA_MODULES):
+            return type(name, (_SavedObject,), {"__module__": module})
+        raise pickle.UnpicklingError(f"it refers to {module}.{name}, which a saved VecNormalize never holds: "
+                                     "refused, nothing of it was run")
+
+
 def read_vecnormalize(path: str | Path, n_obs: int) -> ObsNormalization | None:
     """The observation statistics of a saved SB3 ``VecNormalize`` (None if it does not normalize observations).
 
@@ -864,21 +925,22 @@ def read_vecnormalize(path: str | Path, n_obs: int) -> ObsNormalization | None:
         The file cannot be read or unpickled, is not a VecNormalize, or its statistics do not have
         ``n_obs`` features; the message names the file.
 
-    .. warning:: This **unpickles** the file, which can run arbitrary code. It is called only for the
-       ``vecnormalize.pkl`` beside a model file the user named (:func:`vecnormalize_beside`: the RL Zoo's
-       place or the zip's own folder), never for a file found anywhere else: naming the model trusts the
-       folder it was saved in.
+    Notes
+    -----
+    The file is found beside a model, not named by the user (:func:`vecnormalize_beside`), so it is read as
+    data only, by an allow-list unpickler that cannot run code: numpy arrays and numbers, and the saved
+    attributes of ``VecNormalize`` and the classes it holds, rebuilt without those classes; a pickle that
+    refers to anything else (a payload's ``os.system``, ``eval``, ...) is refused with :class:`SosmcError`
+    before any of it runs.
     """
-    import pickle
-
     p = Path(path)
     try:
         with p.open("rb") as fh:
-            obj = pickle.load(fh)  # trusted: saved beside the model file the user named (see the warning)
+            obj = _VecNormalizeUnpickler(fh).load()  # data only: it cannot run code (see the notes)
     except Exception as exc:  # unpickling raises many kinds
         raise SosmcError(f"{p}: cannot load the VecNormalize statistics ({_one_line(exc)})") from exc
     rms = getattr(obj, "obs_rms", None)
-    if not hasattr(obj, "norm_obs") or rms is None:
+    if type(obj).__name__ != "VecNormalize" or not hasattr(obj, "norm_obs") or rms is None:
         raise SosmcError(f"{p}: not a saved Stable-Baselines3 VecNormalize (got a {type(obj).__name__})")
     if not obj.norm_obs:
         return None
