@@ -677,8 +677,9 @@ def test_a_policy_that_fails_to_build_on_every_episode_is_reported(policies, tmp
 # 2. a killed run leaves no worker behind
 
 
-def _group(pgid: int) -> list[int]:
-    """Live processes of the process group ``pgid`` (zombies excluded)."""
+def _group(sid: int) -> list[int]:
+    """Live processes of the session ``sid`` (zombies excluded): the tests start the run as a session leader, and
+    its workers lead process groups of their own in that session."""
     out = []
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
@@ -688,7 +689,7 @@ def _group(pgid: int) -> list[int]:
         except OSError:
             continue
         fields = stat[stat.rindex(")") + 2:].split()  # after "pid (comm) "
-        if fields[0] != "Z" and int(fields[2]) == pgid:
+        if fields[0] != "Z" and int(fields[3]) == sid:
             out.append(int(d.name))
     return out
 

@@ -66,6 +66,13 @@ Reliability of the local pool (``tests/test_reliability.py``)
   instead of waiting for their tasks. :func:`handle_signals` turns ``SIGTERM`` (and
   ``SIGINT``) into :class:`Interrupted` in the main thread, so that a terminated command
   unwinds through those ``with`` blocks.
+- **Nor do the processes their tasks start.** On POSIX every worker leads its own process
+  group, and whenever the pool ends a worker (its tasks done, a timeout, a kill, the pool's
+  end) it kills that whole group with ``SIGKILL``: a policy's ``subprocess.Popen`` children die
+  with the worker instead of holding the caller's pipes open (one that makes itself a session
+  leader, ``start_new_session=True``, leaves the group and is not followed). In the calling
+  process (``workers=1``, or a command that builds a policy before the run),
+  :func:`ending_children` ends the children a block started.
 - **A Ray address that does not answer fails in bounded time**: :func:`init_ray` first opens
   a TCP connection to ``host:port`` (at most ``connect_timeout`` seconds, default
   :data:`RAY_CONNECT_TIMEOUT`), then gives ``ray.init`` the rest of that time.
@@ -375,6 +382,68 @@ def _die_with_parent() -> None:
     threading.Thread(target=watch, args=(parent.sentinel,), name="sosmc-gym-parent-watch", daemon=True).start()
 
 
+def _lead_own_group() -> None:
+    """In a worker: become the leader of a new process group, which the processes its tasks start inherit."""
+    if hasattr(os, "setpgid"):
+        with contextlib.suppress(OSError):
+            os.setpgid(0, 0)
+
+
+def _end_group(pid: int | None) -> None:
+    """Kill (``SIGKILL``) the process group led by the worker ``pid``, if it leads one: it and its tasks' children.
+
+    Only while ``pid`` is this process's child and not yet reaped (a live process or a zombie), so that the
+    number cannot belong to another process by then.
+    """
+    if pid is None or not hasattr(os, "killpg"):
+        return
+    try:
+        os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT)  # ChildProcessError once reaped
+        if os.getpgid(pid) == pid:
+            os.killpg(pid, signal.SIGKILL)
+    except (ChildProcessError, ProcessLookupError, PermissionError):
+        pass
+
+
+def _child_pids() -> set[int]:
+    """Process ids of this process's children (from ``/proc``; empty where there is none)."""
+    out: set[int] = set()
+    with contextlib.suppress(OSError):
+        for task in os.scandir(f"/proc/{os.getpid()}/task"):
+            with contextlib.suppress(OSError, ValueError), open(os.path.join(task.path, "children")) as fh:
+                out.update(int(pid) for pid in fh.read().split())
+    return out
+
+
+@contextmanager
+def ending_children() -> Iterator[None]:
+    """End (``SIGKILL``, and reap) the child processes started in the block that are still running at its end.
+
+    For code that runs a policy in the calling process (a command's check that a ``--policy`` builds, or a
+    pool with ``workers=1``): a child process the policy started, and the process group it leads if it was
+    started in one of its own, does not outlive the command. The multiprocessing resource tracker and live
+    :mod:`multiprocessing` children (another pool's workers) are left alone. Linux only (the children are
+    read from ``/proc``); elsewhere nothing is done.
+    """
+    before = _child_pids()
+    try:
+        yield
+    finally:
+        from multiprocessing import resource_tracker
+
+        keep = before | {p.pid for p in multiprocessing.active_children()}
+        keep.add(getattr(getattr(resource_tracker, "_resource_tracker", None), "_pid", None) or -1)
+        for pid in sorted(_child_pids() - keep):
+            try:
+                if os.getpgid(pid) == pid:  # it leads its own group (start_new_session, process_group=0)
+                    os.killpg(pid, signal.SIGKILL)
+                os.kill(pid, signal.SIGKILL)
+            except OSError:  # gone already, or not ours to end
+                continue
+            with contextlib.suppress(ChildProcessError, OSError):
+                os.waitpid(pid, 0)  # SIGKILL ends it at once; reaped, it leaves no zombie behind
+
+
 def _reply(conn: Any, ok: bool, value: Any, tb: str | None) -> None:
     try:
         data = ForkingPickler.dumps((ok, value, tb))
@@ -405,6 +474,7 @@ def warm_simulation_kernels() -> None:
 
 def _worker_main(conn: Any, warmup: Callable[[], Any] | None = None) -> None:
     """A worker process: run ``warmup()``, then the tasks sent on ``conn``, one at a time, until None or EOF."""
+    _lead_own_group()  # before any task: the processes the tasks start are in this group, ended with it
     _die_with_parent()
     with contextlib.suppress(ValueError, OSError):
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
@@ -704,8 +774,12 @@ class LocalBackend(Backend):
         if worker in self._pool:
             self._pool.remove(worker)
         if kill:
+            _end_group(worker.process.pid)
             with contextlib.suppress(OSError, ValueError, AttributeError):
                 worker.process.kill()
+        with contextlib.suppress(OSError, ValueError):
+            wait_ready([worker.process.sentinel], _EXIT_GRACE)  # ended, not reaped yet
+        _end_group(worker.process.pid)  # what its tasks started and left running
         worker.process.join(_EXIT_GRACE)
         if worker.process.is_alive():  # pragma: no cover - a worker that ignores its end
             with contextlib.suppress(OSError, ValueError):
@@ -772,7 +846,7 @@ class LocalBackend(Backend):
                         value.__cause__ = _RemoteTraceback(tb)
                     item.future.set_exception(value)
                 return
-        if worker.process.sentinel in ready or not worker.process.is_alive():
+        if worker.process.sentinel in ready or wait_ready([worker.process.sentinel], 0):  # ended (not reaped)
             pid = worker.process.pid
             code = self._retire(worker)
             if item is not None:
@@ -853,8 +927,10 @@ class LocalBackend(Backend):
                 w.conn.send_bytes(ForkingPickler.dumps(None))
         deadline = time.monotonic() + _EXIT_GRACE
         for w in workers:
-            w.process.join(max(0.0, deadline - time.monotonic()))
-            self._retire(w, kill=w.process.is_alive())
+            ended = False
+            with contextlib.suppress(OSError, ValueError):
+                ended = bool(wait_ready([w.process.sentinel], max(0.0, deadline - time.monotonic())))
+            self._retire(w, kill=not ended)
         for item in items:
             if not item.future.done():
                 item.future.set_exception(WorkerDied("the pool was terminated while the task ran"))
@@ -890,6 +966,7 @@ class LocalBackend(Backend):
             workers = list(self._pool)
             thread = self._thread
         for w in workers:
+            _end_group(w.process.pid)
             with contextlib.suppress(OSError, ValueError, AttributeError):
                 w.process.kill()
         self._wake()
@@ -1228,6 +1305,7 @@ __all__ = [
     "call_with_timeout",
     "check_reachable",
     "default_workers",
+    "ending_children",
     "handle_signals",
     "import_ray",
     "init_ray",
