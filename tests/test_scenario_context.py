@@ -413,9 +413,9 @@ def _bad_files(tmp_path: Path) -> list[tuple[Path, str]]:
     binary = tmp_path / "binary.json"
     binary.write_bytes(b"\xff\xfe\x00")
     out.append((binary, "not UTF-8"))
-    spaced = tmp_path / "my task.json"
-    spaced.write_text(Context().to_json())
-    out.append((spaced, "must not be empty or contain spaces"))
+    blank = tmp_path / "  .json"  # a stem of whitespace only (one with spaces inside is a fine name)
+    blank.write_text(Context().to_json())
+    out.append((blank, "must not be empty"))
     out.append((tmp_path, "not a regular file"))
     return out
 

@@ -343,7 +343,8 @@ def _plain(obj: Any) -> dict[str, Any]:
 
 
 def scenario_from_file(path: str | Path, seed: int = DEFAULT_SEED) -> Scenario:
-    """A scenario from a context file, named after the file's stem (``my_task.json`` -> ``"my_task"``).
+    """A scenario from a context file, named after the file's stem (``my_task.json`` -> ``"my_task"``,
+    ``my task.json`` -> ``"my task"``).
 
     Parameters
     ----------
@@ -358,15 +359,16 @@ def scenario_from_file(path: str | Path, seed: int = DEFAULT_SEED) -> Scenario:
     ------
     SosmcError
         One line naming the file and the problem: it cannot be read, is not UTF-8 JSON, is not a valid
-        context (the feature, the value and the valid range), or its stem is not a valid scenario name.
+        context (the feature, the value and the valid range), or its stem is empty (or only whitespace) or not
+        printable (a line break).
     """
     p = Path(path)
     where = f"context file {str(p)!r}"
     ctx = read_context_file(p)
-    name = p.stem
-    if not name or any(c.isspace() for c in name):
+    name = p.stem  # spaces are fine, as in a scenario's name
+    if not name.strip() or not name.isprintable():
         raise SosmcError(f"{where}: the scenario is named after the file's stem {name!r}, which must not be empty "
-                         "or contain spaces")  # fmt: skip
+                         "and must be printable")  # fmt: skip
     return Scenario(name, f"user context from {p.name}", ctx, seed=seed)
 
 

@@ -14,8 +14,8 @@ files); ``--scenario`` and ``--context`` are options of that suite and imply it.
 
 ``--context FILE`` (repeatable) ranks the policies on a task of your own: ``FILE`` is the JSON of
 :meth:`~sosmc_gym.sim.context.Context.to_json` (only parsed, never executed), the scenario is named
-after its stem (``my_task.json`` -> ``my_task``). Without ``--scenario`` only the given contexts run;
-a file that cannot be read or is not a valid context exits with status 2 and one line naming it.
+after its stem (``my_task.json`` -> ``my_task``, ``my task.json`` -> ``my task``). Without ``--scenario`` only
+the given contexts run; a file that cannot be read or is not a valid context exits with status 2 and one line naming it.
 
 ``--policy model.zip`` of a plain Stable-Baselines3 or RL Zoo model (no sosmc-gym ``.json`` beside it) runs
 in the task its observation space fits (26 features: ``RTRobotResidual-v0``; 14: ``RTRobot-v0``'s own
@@ -23,9 +23,14 @@ observations), or in the one ``--env ID`` names; a ``vecnormalize.pkl`` saved wi
 ``<env>_N/<env>/vecnormalize.pkl``, or beside the zip) is applied to its observations, announced on stderr.
 Spaces that fit no task, or an unknown id, exit with status 2 before the run.
 
+``--policy module:callable`` imports ``module`` with the working directory first on the import path (so
+``./mymodule.py`` is found, here and in the workers). The same ``--policy`` given twice (the same text, or the
+same model file by its resolved path) is ranked once, with a notice on stderr. The processes a policy starts
+end with the command (the workers' process groups are killed, and so are the children of this process).
+
 Loading a Stable-Baselines3 model file (``--policy model.zip``, or a shipped agent) unpickles
-it, which can run arbitrary code: only the shipped models, the files you name and the
-``vecnormalize.pkl`` saved with them are loaded.
+it, which can run arbitrary code: only the shipped models and the files you name are unpickled so; the
+``vecnormalize.pkl`` saved with a model is read as data only (an allow-list unpickler that cannot run code).
 """
 
 from __future__ import annotations
@@ -194,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
     import signal
     import sys
 
-    from ..bench.backends import Interrupted, call_with_timeout, handle_signals, must_propagate
+    from ..bench.backends import Interrupted, call_with_timeout, ending_children, handle_signals, must_propagate
     from ..bench.leaderboard import default_policies, parse_user_policy, run_leaderboard
     from ..bench.leaderboard.output import (
         check_out_dir,
@@ -206,7 +211,8 @@ def run(args: argparse.Namespace) -> int:
     from ..bench.leaderboard.run import DEFAULT_EPISODE_TIMEOUT
 
     try:
-        with handle_signals():  # SIGTERM unwinds like Ctrl-C: the pool's workers are killed
+        # SIGTERM unwinds like Ctrl-C: the pool's workers are killed; so are the processes a policy started here
+        with handle_signals(), ending_children():
             if choose_suite(args) == "2.0":
                 return run_suite2_command(args)
             err = Console(stderr=True, soft_wrap=True)
@@ -225,7 +231,7 @@ def run(args: argparse.Namespace) -> int:
                 include_agents=not args.no_agents, include_ilc=not args.no_ilc, include_ilc_relearn=args.ilc_relearn
             )
             env_id = user_env_id(args)
-            for text in args.policy:
+            for text in unique_policies(args.policy, err):
                 spec = parse_user_policy(text, env_id, announce=lambda m: err.print(m, style="yellow", markup=False))
                 if spec.label in [s.label for s in specs] and spec.kind in ("agent", "sb3"):
                     # e.g. two runs' best.zip: tell them apart by their folder
@@ -294,6 +300,22 @@ def run(args: argparse.Namespace) -> int:
         return 128 + exc.signum
 
 
+def unique_policies(texts: Sequence[str], err: Console) -> list[str]:
+    """The ``--policy`` texts, each policy once: a repeat (the same text, or a model file with the same resolved
+    path) is dropped with a one-line notice on ``err``."""
+    out: list[str] = []
+    seen: dict[str, str] = {}
+    for text in texts:
+        key = str(Path(text).expanduser().resolve()) if text.endswith(".zip") else text
+        if key in seen:
+            same = "" if seen[key] == text else f" (the same file as --policy {seen[key]!r})"
+            err.print(f"--policy {text!r} given twice{same}: ranked once", style="yellow", markup=False)
+            continue
+        seen[key] = text
+        out.append(text)
+    return out
+
+
 def user_env_id(args: argparse.Namespace) -> str | None:
     """``--env``, checked: a registered id of this package (else :class:`SosmcError` naming it and the ids);
     it needs a ``--policy`` model file."""
@@ -350,7 +372,7 @@ def run_suite2_command(args: argparse.Namespace) -> int:
         specs.append(PolicySpec(f"{ILC_RELEARN_LABEL} ({ILC_TRIALS} trials)", "ilc", "sosmc_gym.policies.ilc"))
     probe = Scenario("nominal-probe", "the nominal task", context=Context(), seed=0)
     env_id = user_env_id(args)
-    for text in args.policy:
+    for text in unique_policies(args.policy, err):
         spec = parse_user_policy(text, env_id, announce=lambda m: err.print(m, style="yellow", markup=False))
         if spec.label in [s.label for s in specs] and spec.kind in ("agent", "sb3"):
             spec = replace(spec, label=f"{spec.label} ({Path(spec.target).parent.name})")

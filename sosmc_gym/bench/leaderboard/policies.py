@@ -35,8 +35,11 @@ The ranked set (:func:`default_policies`):
 
 User policies (:func:`parse_user_policy`):
 
-- ``module:attr``: ``attr`` is imported from ``module``. If it is a callable taking one
-  required positional argument, it is the policy itself, ``obs -> action``. Otherwise it is a
+- ``module:attr``: ``attr`` is imported from ``module`` (with the working directory first on the import
+  path: ``./mymodule.py`` is found). If it is a callable taking one required positional argument (not
+  named ``theta_hat0`` or ``alpha``), it is the policy itself, ``obs -> action``: ``obs`` is
+  ``RTRobot-v0``'s observation (14 float32 values, in the order of ``sosmc_gym.envs.env.OBS_NAMES``) and the
+  action is in [-1, 1]^2 (the command ``u = action * u_max``). Otherwise it is a
   factory, called for every scenario to return a fresh policy: an object with SB3's
   ``predict(obs, state, episode_start, deterministic)`` or a callable ``obs -> action``. A
   factory with a ``theta_hat0`` parameter gets ``theta_hat0=<the scenario's estimate>`` (a tuple
@@ -62,9 +65,13 @@ User policies (:func:`parse_user_policy`):
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import importlib.util
 import inspect
+import os
+import sys
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -468,13 +475,31 @@ def default_policies(
 # user policies
 
 
+@contextlib.contextmanager
+def _working_directory_importable() -> Iterator[None]:
+    """The working directory first on ``sys.path`` for the block (as ``python -c`` has it), then as before."""
+    cwd = os.getcwd()
+    sys.path.insert(0, cwd)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(ValueError):
+            sys.path.remove(cwd)  # the first occurrence: the one inserted above
+
+
 def resolve_callable(target: str) -> Any:
-    """Import ``module:attr`` (``attr`` may be dotted) and return the object."""
+    """Import ``module:attr`` (``attr`` may be dotted) and return the object.
+
+    The module is imported with the working directory first on the import path (as ``python -c "import
+    module"`` run there would), so ``--policy mymodule:act`` finds ``./mymodule.py``; worker processes start in
+    the same directory and import it the same way.
+    """
     module_name, sep, attr = target.partition(":")
     if not sep or not module_name or not attr:
         raise SosmcError(f"a policy must be 'module:callable' or a .zip model file, got {target!r}")
     try:
-        obj: Any = importlib.import_module(module_name)
+        with _working_directory_importable():
+            obj: Any = importlib.import_module(module_name)
     except (ImportError, SyntaxError) as exc:  # SyntaxError: the module's code does not compile
         raise SosmcError(f"cannot import module {module_name!r} of policy {target!r}: {exc}") from exc
     except (Exception, SystemExit, KeyboardInterrupt) as exc:  # the module's own code failed while importing
@@ -494,8 +519,14 @@ def resolve_callable(target: str) -> Any:
     return obj
 
 
+#: Parameters a factory is given (:func:`_instantiate`): a callable whose one required argument is one of
+#: these is a factory, not a function of the observation.
+FACTORY_PARAMETERS = ("theta_hat0", "alpha")
+
+
 def _is_obs_function(obj: Any) -> bool:
-    """True if ``obj`` is a function of one required positional argument (``obs -> action``)."""
+    """True if ``obj`` is a function of one required positional argument (``obs -> action``), other than
+    :data:`FACTORY_PARAMETERS` (``make_policy(theta_hat0)`` is a factory)."""
     if inspect.isclass(obj):
         return False
     try:
@@ -507,7 +538,7 @@ def _is_obs_function(obj: Any) -> bool:
         if p.default is inspect.Parameter.empty
         and p.kind in (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
     ]  # fmt: skip
-    return len(required) == 1
+    return len(required) == 1 and required[0].name not in FACTORY_PARAMETERS
 
 
 def _accepts(obj: Any, name: str, var_keyword: bool) -> bool:
