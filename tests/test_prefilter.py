@@ -210,6 +210,14 @@ def test_zero_offsets_leave_the_policy_bit_for_bit(make) -> None:
     _same_run(evaluate(SoftStart(make(), lam=10.0), context=ctx), evaluate(make(), context=ctx))
 
 
+def test_zero_offsets_leave_a_controller_that_follows_the_context_bit_for_bit() -> None:
+    # a controller without an estimate of its own starts from the task's under evaluate(); so does the wrapped one
+    ctx = _on_reference_context(alpha=2.0)
+    soft, plain = evaluate(SoftStart(AdaptiveSOSMC(), lam=10.0), context=ctx), evaluate(AdaptiveSOSMC(), context=ctx)
+    _same_run(soft, plain)
+    assert plain.rms_r != evaluate(AdaptiveSOSMC(alpha=1.0), context=ctx).rms_r  # the premise: it followed
+
+
 def test_zero_offsets_leave_a_callable_bit_for_bit() -> None:
     ctx = _on_reference_context()
     ctrl_a, ctrl_b = AdaptiveSOSMC(), AdaptiveSOSMC()
@@ -392,3 +400,17 @@ def test_tuned_sosmc_survives_a_quarter_turn_later_start_with_the_soft_start() -
     assert not soft.diverged
     assert math.hypot(soft.rms_r, soft.rms_phi) < 5e-5 < 1e-3
     assert np.sum(np.abs(soft.series["u"][:, 0]) >= 250.0) <= 2
+
+
+def test_soft_start_of_a_shipped_residual_agent() -> None:
+    pytest.importorskip("stable_baselines3")
+    from sosmc_gym.policies.agents import load_agent
+
+    agent = load_agent("ppo_residual_sosmc_suite2_turning")
+    ctx = _on_reference_context()
+    _same_run(evaluate(SoftStart(agent, lam=10.0), context=ctx), evaluate(agent, context=ctx))
+    # a quarter turn later (measured: 6.5 / 10.0 um without, 11.7 / 12.6 um with lam = 10 1/s): it runs, filtered
+    ctx = Context().replace(**{"path.phase": math.pi / 2})
+    soft = evaluate(SoftStart(agent, lam=10.0), context=ctx)
+    assert not soft.diverged
+    assert not np.array_equal(soft.series["u"], evaluate(agent, context=ctx).series["u"])

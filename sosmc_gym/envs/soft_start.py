@@ -35,6 +35,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from ..controllers import ReferenceController
 from ..controllers.prefilter import SoftStartFilter, check_lam, filtered_observation, initial_offsets
 from ..errors import SosmcError
 from ..sim.kernel import N_OBS
@@ -158,10 +159,15 @@ class SoftStart:
 
     # -- configuration ---------------------------------------------------
     def bind_env(self, env: Any) -> None:
-        """Take the env's sample time and bind the wrapped policy (if it binds)."""
-        self.filter.Ts = float(_rt(env).Ts)
+        """Take the env's sample time and bind the wrapped policy (if it binds); a wrapped reference controller
+        without an estimate of its own then follows the env's context, as :func:`sosmc_gym.evaluate` has a bare
+        one do (:meth:`~sosmc_gym.controllers.base.ReferenceController.follow_context`)."""
+        rt = _rt(env)
+        self.filter.Ts = float(rt.Ts)
         if hasattr(self.policy, "bind_env"):
             self.policy.bind_env(env)
+        if isinstance(self.policy, ReferenceController):
+            self.policy.follow_context(rt.context)
 
     def wrap_env(self, env: gym.Env) -> gym.Env:
         """The env the policy acts in: for an agent with ``wrap_env``, a :class:`SoftStartObservation` on the
