@@ -33,6 +33,10 @@ file are ever loaded:
 - **user-named** files: a path (``./x.zip``, ``runs/a/final.zip``, anything with a separator
   or a suffix) is loaded as named: naming it is trusting it.
 
+The ``vecnormalize.pkl`` saved beside a plain SB3 or RL Zoo model (:func:`vecnormalize_beside`) is neither:
+nobody named it, so it is read as data only, by an allow-list unpickler that cannot run code
+(:func:`read_vecnormalize`).
+
 The manifest is regenerated (after training into ``baselines/pretrained/``) by
 ``python -m sosmc_gym.policies.agents --write-manifest``; ``--check-manifest`` compares it
 with the files on disk (exit 1 on a difference).
@@ -1144,8 +1148,8 @@ def load_sb3_artefact(path: str | Path, env_id: str | None = None, device: str =
         Missing or unreadable file, not an SB3 model, spaces that fit no (or more than one) task, an unknown
         ``env_id``, unusable VecNormalize statistics; one line naming the file.
 
-    .. warning:: This unpickles the model and its ``vecnormalize.pkl``: it can run arbitrary code. Name only
-       files you trust.
+    .. warning:: This unpickles the model: it can run arbitrary code. Name only files you trust. (Its
+       ``vecnormalize.pkl`` is read as data only: :func:`read_vecnormalize`.)
     """
     p = Path(path).expanduser()
     if not p.is_file():

@@ -51,14 +51,15 @@ User policies (:func:`parse_user_policy`):
   with the wrappers it was trained with; otherwise (a plain SB3 or RL Zoo model) as the agent of the
   task its spaces name (``RTRobotResidual-v0``'s 26 observations: the residual task; ``RTRobot-v0``'s
   14: the env's own observations) or ``--env ID`` names, with the ``vecnormalize.pkl`` saved beside it
-  (the Zoo's ``<env>_N/<env>/vecnormalize.pkl``, or in the zip's folder) applied to its observations.
+  (the Zoo's ``<env>_N/<env>/vecnormalize.pkl``, or in the zip's folder) applied to its observations (read as
+  data only: an allow-list unpickler that cannot run code, :func:`sosmc_gym.policies.agents.read_vecnormalize`).
   :func:`parse_user_policy` loads it once up front, so a truncated or non-SB3 zip, or bad
   metadata, raises :class:`~sosmc_gym.errors.SosmcError` (naming the file and the problem)
   before any episode runs.
 
 .. warning::
    Loading a Stable-Baselines3 model file unpickles Python objects: it can run arbitrary
-   code. The leaderboard loads only the shipped models whose SHA-256 matches the manifest
+   code. The leaderboard unpickles only the shipped models whose SHA-256 matches the manifest
    and the files you name with ``--policy``; never pass a file you do not trust. Likewise
    ``module:attr`` imports (runs) that module.
 """
@@ -600,8 +601,8 @@ def load_sb3_model(path: Path, env_id: str | None = None) -> Any:
     ModuleNotFoundError
         Stable-Baselines3 is not installed.
 
-    .. warning:: This unpickles the file (and its ``vecnormalize.pkl``): it can run arbitrary code. Load
-       only files you trust.
+    .. warning:: This unpickles the file: it can run arbitrary code. Load only files you trust. (Its
+       ``vecnormalize.pkl`` is read as data only, by an allow-list unpickler that cannot run code.)
     """
     from ...policies.agents import load_sb3_artefact
 
