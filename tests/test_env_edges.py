@@ -3,6 +3,9 @@ cache, rendering without pygame, run_episode's inputs and a context's initial es
 
 from __future__ import annotations
 
+import sys
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -270,3 +273,74 @@ def test_the_dop853_reference_follows_the_context_too():
     implicit = simulate_dop853(sg.AdaptiveSOSMC(gamma=100.0), context=ctx)
     assert implicit == simulate_dop853(sg.AdaptiveSOSMC(gamma=100.0, theta_hat0=ctx.theta_hat0), context=ctx)
     assert implicit != simulate_dop853(sg.AdaptiveSOSMC(gamma=100.0, alpha=1.0), context=ctx)
+
+
+# --- check_env and rgb_array frames without pygame ----------------------------------------------------------
+#: Gymnasium's checker's one warning for any env that gym.make wrapped (it recommends env.unwrapped).
+ALLOWED_WARNINGS = ("is different from the unwrapped version",)
+
+
+@pytest.fixture
+def no_pygame(monkeypatch):
+    """A README install: pygame (the render extra) cannot be imported; matplotlib (the plots extra) can."""
+    monkeypatch.setitem(sys.modules, "pygame", None)
+    for name in [m for m in sys.modules if m.startswith("pygame.")]:
+        monkeypatch.delitem(sys.modules, name)
+
+
+@pytest.mark.parametrize("env_id", sorted(i for i in gym.registry if i.startswith("RTRobot")))
+def test_check_env_passes_without_pygame(env_id, no_pygame):
+    from gymnasium.utils.env_checker import check_env
+
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        env = gym.make(env_id)
+        assert env.metadata["render_modes"] == ["rgb_array"]
+        check_env(env)  # the render check builds the env in every declared mode and renders it
+        check_env(env.unwrapped)
+        shown = gym.make(env_id, render_mode="rgb_array")
+        shown.reset(seed=0)
+        frame = shown.render()
+    assert [str(w.message) for w in rec if not any(a in str(w.message) for a in ALLOWED_WARNINGS)] == []
+    assert frame.shape == (480, 640, 3)
+    assert frame.dtype == np.uint8
+
+
+def _near(frame, rc, color, radius=2):
+    from sosmc_gym.envs.rendering import COLORS
+
+    r, c = rc
+    patch = frame[max(r - radius, 0) : r + radius + 1, max(c - radius, 0) : c + radius + 1]
+    return bool(np.any(np.all(patch == np.array(COLORS[color], dtype=np.uint8), axis=-1)))
+
+
+def test_agg_frames_show_the_robot_and_the_paths_where_the_geometry_says(no_pygame):
+    from sosmc_gym.envs.rendering import COLORS, HEADER
+
+    env = sg.RTRobotEnv(render_mode="rgb_array")
+    env.reset(seed=0)  # q(0) = q_d(0) = (0.75 m, 0 rad): the arm lies along +x
+    first = env.render()
+    ren = env._renderer
+    assert ren.backend == "agg"
+    assert _near(first, ren.pixel(0.75, 0.0), "effector")
+    assert _near(first, ren.pixel(0.0, 0.0), "base")
+    assert _near(first, ren.pixel(0.45, 0.0), "link")
+    assert _near(first, ren.pixel(0.12, 0.022), "guide")
+    assert _near(first, ren.pixel(0.5, 0.25), "path")
+    assert not _near(first, ren.pixel(0.5, 0.0), "path", radius=4)  # the centre of the circle is empty
+    assert np.all(first[HEADER + 5, 5] == np.array(COLORS["background"]))
+    assert np.all(first[HEADER // 2, 3] == np.array(COLORS["header"]))
+    ctrl = sg.AdaptiveSOSMC(gamma=100.0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(100):  # half a revolution: the effector is at (0.25, 0) and has passed the top
+        obs, *_ = env.step(ctrl.act(obs))
+    frame = env.render()
+    assert _near(frame, ren.pixel(0.25, 0.0), "effector")
+    assert _near(frame, ren.pixel(0.5, 0.25), "trace")
+    assert not _near(frame, ren.pixel(0.5, -0.25), "trace", radius=4)  # not travelled yet
+    assert not _near(frame, ren.pixel(0.75, 0.0), "effector", radius=4)
+    assert np.any(frame[:HEADER] != first[:HEADER])  # the readouts changed
+    env._X[0, 0:2] = (1e18, 0.3)  # a diverged run far off screen draws without overflow
+    env._hist_x[0, 0:2] = (1e18, 0.3)
+    assert env.render().shape == (480, 640, 3)
+    env.close()

@@ -150,11 +150,17 @@ def test_rigid_and_diverged_frames_render():
 
 def test_env_runs_without_pygame(monkeypatch):
     monkeypatch.setitem(sys.modules, "pygame", None)  # import pygame now raises ImportError
-    env = RTRobotEnv(render_mode="rgb_array")
+    env = RTRobotEnv(render_mode="rgb_array")  # drawn with matplotlib's Agg (tests/test_env_edges.py)
     env.reset(seed=0)
     env.step(np.zeros(2, dtype=np.float32))
+    assert env.render().shape == (480, 640, 3)
+    assert env.metadata["render_modes"] == ["rgb_array"]  # no window without pygame
+    with pytest.raises(gym.error.DependencyNotInstalled, match=r"human.*sosmc-gym\[render\]"):
+        RTRobotEnv(render_mode="human")
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # neither: nothing to draw with
+    assert RTRobotEnv().metadata["render_modes"] == []
     with pytest.raises(gym.error.DependencyNotInstalled, match=r"sosmc-gym\[render\]"):
-        env.render()
+        RTRobotEnv(render_mode="rgb_array")
     plain = RTRobotEnv()
     plain.reset(seed=0)
     plain.step(np.zeros(2, dtype=np.float32))  # no render_mode: pygame is never needed

@@ -191,7 +191,7 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
     | reward_length_scale | float | 0.0001 | m | length scale of the tracking reward |
     | reward_clip | float or None | None | - | cap of the per-step tracking cost (None: log ``W``, quadratic none) |
     | control_cost_weight | float | 0.0 | - | weight of ``|a|^2`` |
-    | render_mode | str or None | None | - | see ``metadata["render_modes"]`` |
+    | render_mode | str or None | None | - | ``"rgb_array"`` (pygame or matplotlib) or ``"human"`` (pygame) |
     | context | Context or None | None | - | the whole task (a :class:`~sosmc_gym.sim.context.Context`) |
     | reward | str | "log" | - | tracking reward: ``"log"`` or ``"quadratic"`` (see Rewards) |
     | divergence_penalty | bool or float | True | - | charge per remaining step on divergence (True: the cap) |
@@ -220,6 +220,9 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
       a fixed 400, which cut longer horizons short without a metric.
     """
 
+    #: every mode the env can render; an instance's ``metadata["render_modes"]`` holds those of this installation
+    #: (:func:`~sosmc_gym.envs.rendering.available_render_modes`: ``"human"`` needs pygame, ``"rgb_array"`` pygame
+    #: or matplotlib)
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 100}  # noqa: RUF012
 
     def __init__(
@@ -285,10 +288,17 @@ class RTRobotEnv(gym.Env[np.ndarray, np.ndarray]):
         )
         if render_mode is not None and not isinstance(render_mode, str):
             raise TypeError(f"render_mode must be None or a str, got {render_mode!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+        if render_mode is not None and render_mode not in type(self).metadata["render_modes"]:
             raise SosmcError(
-                f"Unknown render_mode {render_mode!r}. Available: {self.metadata['render_modes']}"
+                f"Unknown render_mode {render_mode!r}. Available: {type(self).metadata['render_modes']}"
             )
+        from .rendering import available_render_modes, missing_render_dependency
+
+        # the modes this installation draws (pygame: both; matplotlib only: rgb_array), so that Gymnasium's
+        # check_env, which builds the env in every declared mode, passes on any install
+        self.metadata = {**type(self).metadata, "render_modes": available_render_modes()}
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise missing_render_dependency(render_mode)
         self.render_mode = render_mode
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)

@@ -4,7 +4,11 @@ The drawing follows Gymnasium's classic-control environments: one off-screen
 ``pygame.Surface`` is drawn per frame and returned as an ``(H, W, 3)`` uint8 array, or
 blitted to a window in ``"human"`` mode. pygame is optional (``pip install
 "sosmc-gym[render]"``) and imported only when the first frame is drawn, so the
-environment runs without it.
+environment runs without it. Without pygame, ``"rgb_array"`` frames are drawn with
+matplotlib's Agg canvas instead (the ``plots`` extra: the same layout, colours and geometry,
+other fonts), and ``"human"`` is not offered: :func:`available_render_modes` is what the
+environments declare in ``metadata["render_modes"]``, so Gymnasium's ``check_env`` passes on
+any install.
 
 A frame shows, in world coordinates (x to the right, y up, metres):
 
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -56,6 +61,41 @@ COLORS: dict[str, tuple[int, int, int]] = {
 DEFAULT_ERROR_GAIN = 200.0
 #: Largest drawn deviation of the magnified trace from the desired path [m].
 DEFAULT_ERROR_CAP = 0.08
+
+
+def _importable(name: str) -> bool:
+    """Whether ``import name`` would find the module (False for a module blocked as ``sys.modules[name] = None``)."""
+    import importlib.util
+    import sys
+
+    if name in sys.modules:
+        return sys.modules[name] is not None
+    try:
+        return importlib.util.find_spec(name) is not None
+    except (ImportError, ValueError):  # pragma: no cover - a broken installation
+        return False
+
+
+def available_render_modes() -> list[str]:
+    """The render modes this installation can draw: ``"rgb_array"`` with pygame or matplotlib, ``"human"`` with
+    pygame (a window); none without either."""
+    pygame = _importable("pygame")
+    modes = ["rgb_array"] if pygame or _importable("matplotlib") else []
+    return [*modes, "human"] if pygame else modes
+
+
+def missing_render_dependency(mode: str) -> Any:
+    """The :class:`gymnasium.error.DependencyNotInstalled` for a render ``mode`` this installation cannot draw."""
+    from gymnasium.error import DependencyNotInstalled
+
+    if mode == "human":
+        return DependencyNotInstalled(
+            'render_mode="human" needs pygame (a window): run `pip install "sosmc-gym[render]"`, or use '
+            'render_mode="rgb_array"'
+        )
+    return DependencyNotInstalled(
+        'rendering needs pygame or matplotlib: run `pip install "sosmc-gym[render]"` (or "sosmc-gym[plots]")'
+    )
 
 
 def _import_pygame() -> Any:
@@ -131,6 +171,9 @@ class RTRobotRenderer:
         Text in the header's first line (e.g. the controller's name).
     fps : float, optional
         Frame rate of ``"human"`` mode [1/s]; default ``env.metadata["render_fps"]``.
+    backend : str, optional
+        ``"pygame"`` or ``"agg"`` (matplotlib; ``"rgb_array"`` frames only); default pygame where it is
+        installed, else Agg.
 
     Examples
     --------
@@ -151,8 +194,15 @@ class RTRobotRenderer:
         link_length: float = 0.5,
         label: str | None = None,
         fps: float | None = None,
+        backend: str | None = None,
     ) -> None:
-        self.pygame = _import_pygame()
+        if backend is None:
+            backend = "pygame" if _importable("pygame") or not _importable("matplotlib") else "agg"
+        if backend not in ("pygame", "agg"):
+            raise SosmcError(f"Unknown render backend {backend!r}. Available: ['pygame', 'agg']")
+        self.backend = backend
+        self.pygame = _import_pygame() if backend == "pygame" else None
+        self._agg: _AggCanvas | None = None
         self.env = getattr(env, "unwrapped", env)
         if int(width) < 200 or int(height) < HEADER + 100:
             raise SosmcError(f"frame too small: width={width} px (>= 200), height={height} px (>= {HEADER + 100})")
@@ -363,6 +413,10 @@ class RTRobotRenderer:
 
     def frame(self) -> np.ndarray:
         """The current frame as an RGB array, shape ``(height, width, 3)``, dtype uint8."""
+        if self.backend == "agg":
+            if self._agg is None:
+                self._agg = _AggCanvas(self)
+            return self._agg.frame(self._state())
         surf = self.draw()
         return np.ascontiguousarray(np.transpose(np.array(self.pygame.surfarray.pixels3d(surf)), (1, 0, 2)))
 
@@ -375,6 +429,8 @@ class RTRobotRenderer:
         if mode == "rgb_array":
             return self.frame()
         if mode == "human":
+            if self.backend != "pygame":
+                raise missing_render_dependency("human")
             self.show()
             return None
         raise SosmcError(f"Unknown render mode {mode!r}. Available: ['human', 'rgb_array']")
@@ -420,6 +476,156 @@ class RTRobotRenderer:
             self.window = None
             self.clock = None
         self.surf = None
+        self._agg = None
+
+
+class _AggCanvas:
+    """The frame of :class:`RTRobotRenderer` drawn with matplotlib's Agg canvas (no pygame, no window).
+
+    One figure of exactly ``width x height`` px whose data coordinates are the frame's pixels (column right, row
+    down), so the renderer's :meth:`~RTRobotRenderer.world_to_pixel` geometry places every element where the
+    pygame frame has it; the same colours (:data:`COLORS`), matplotlib's DejaVu Sans for the text.
+    """
+
+    def __init__(self, ren: RTRobotRenderer) -> None:
+        try:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+        except ImportError as exc:
+            raise missing_render_dependency("rgb_array") from exc
+        self.ren = ren
+        w, h = ren.width, ren.height
+        self.dpi = 100.0
+        self.fig = Figure(figsize=(w / self.dpi, h / self.dpi), dpi=self.dpi, facecolor=self._c("background"))
+        self.canvas = FigureCanvasAgg(self.fig)
+        self.ax = self.fig.add_axes((0.0, 0.0, 1.0, 1.0))
+        self._z = 0.0
+
+    @staticmethod
+    def _c(name: str) -> tuple[float, float, float]:
+        return tuple(v / 255.0 for v in COLORS[name])  # type: ignore[return-value]
+
+    def _next(self) -> float:
+        """The z-order of the next element: each one drawn over the ones before (as on a pygame surface)."""
+        self._z += 1.0
+        return self._z
+
+    def _seg(self, x: Sequence[float], y: Sequence[float], color: str, width: float) -> None:
+        self.ax.plot(x, y, color=self._c(color), lw=self._pt(width), solid_capstyle="butt", zorder=self._next())
+
+    def _pt(self, px: float) -> float:
+        """A length of ``px`` pixels in points (line widths, font sizes)."""
+        return px * 72.0 / self.dpi
+
+    def _lines(self, pts: np.ndarray, color: str, width: float) -> None:
+        pts = np.asarray(pts, dtype=np.float64)
+        ok = np.all(np.isfinite(pts), axis=-1) & np.all(np.abs(pts) < 1e7, axis=-1)
+        if ok.sum() >= 2:
+            self.ax.plot(pts[ok, 0], pts[ok, 1], color=self._c(color), lw=self._pt(width), solid_capstyle="round",
+                         solid_joinstyle="round", zorder=self._next())  # fmt: skip
+
+    def _text(self, s: str, x: float, y: float, size: int, color: str = "text", ha: str = "left") -> Any:
+        # pygame's Font(None, size) is about 0.7 size px high; DejaVu Sans at 0.55 size px matches it
+        return self.ax.text(x, y, s, fontsize=self._pt(0.55 * size), color=self._c(color), ha=ha, va="top",
+                            zorder=self._next())  # fmt: skip
+
+    def _poly(self, corners_px: np.ndarray, color: str) -> None:
+        from matplotlib.patches import Polygon
+
+        if np.all(np.isfinite(corners_px)) and np.max(np.abs(corners_px)) < 1e7:
+            self.ax.add_patch(Polygon(corners_px, closed=True, color=self._c(color), lw=0, zorder=self._next()))
+
+    def _disc(self, p: np.ndarray, radius_px: float, color: str) -> None:
+        from matplotlib.patches import Circle
+
+        c, r = self.ren.world_to_pixel(p)
+        if math.isfinite(c) and math.isfinite(r) and abs(c) < 1e4 and abs(r) < 1e4:
+            self.ax.add_patch(Circle((c, r), radius_px, color=self._c(color), lw=0, zorder=self._next()))
+
+    def _bar(self, a: float, b: float, half_width: float, phi: float, color: str) -> None:
+        c, s = math.cos(phi), math.sin(phi)
+        n = np.array([-s, c]) * half_width
+        d = np.array([c, s])
+        self._poly(self.ren.world_to_pixel(np.array([d * a + n, d * b + n, d * b - n, d * a - n])), color)
+
+    def frame(self, st: dict[str, Any]) -> np.ndarray:
+        from matplotlib.patches import Rectangle
+
+        ren, ax = self.ren, self.ax
+        w, h = ren.width, ren.height
+        ax.clear()
+        self._z = 0.0
+        ax.set_axis_off()
+        ax.set_xlim(0, w)
+        ax.set_ylim(h, 0)
+        # grid every 0.1 m
+        lo = ren._pixel_to_world(0.0, float(h))
+        hi = ren._pixel_to_world(float(w), float(HEADER))
+        for gx in np.arange(math.ceil(lo[0] * 10), math.floor(hi[0] * 10) + 1) / 10.0:
+            col = ren.world_to_pixel(np.array([gx, 0.0]))[0]
+            self._seg([col, col], [HEADER, h], "grid", 1)
+        for gy in np.arange(math.ceil(lo[1] * 10), math.floor(hi[1] * 10) + 1) / 10.0:
+            row = ren.world_to_pixel(np.array([0.0, gy]))[1]
+            self._seg([0, w], [row, row], "grid", 1)
+        # paths: desired, magnified error, true-scale trace (on top)
+        self._lines(ren._path_px, "path", 2)
+        if ren.error_gain > 0 and st["k"] > 0:
+            mag = magnify_error(st["p"], st["p_d"], ren.error_gain, ren.error_cap)
+            self._lines(ren.world_to_pixel(mag), "magnified", 2)
+        self._lines(ren.world_to_pixel(st["p"]), "trace", 2)
+        r, phi = st["r"], st["phi"]
+        if math.isfinite(r) and math.isfinite(phi):
+            self._bar(-0.05, 0.16, 0.028, phi, "guide")
+            self._bar(r - ren.link_length, r, 0.012, phi, "link")
+            self._disc(np.zeros(2), max(4, round(0.035 * ren.scale)), "base")
+            self._disc(np.array([r * math.cos(phi), r * math.sin(phi)]), max(3, round(0.014 * ren.scale)), "effector")
+        if ren.error_gain > 0 and st["k"] > 0:
+            self._disc(magnify_error(st["p"][-1], st["p_d"][-1], ren.error_gain, ren.error_cap), 3, "magnified")
+        # legend: a 10 cm scale bar, the line keys
+        y = h - 16
+        x0, x1 = 12.0, 12.0 + 0.1 * ren.scale
+        self._seg([x0, x1], [y, y], "text", 2)
+        for xe in (x0, x1):
+            self._seg([xe, xe], [y - 4, y + 4], "text", 2)
+        self._text("10 cm", x1 + 6, y - 7, 18)
+        entries = [("path", "desired path"), ("trace", "actual path")]
+        if ren.error_gain > 0:
+            entries.append(("magnified", f"error \u00d7{ren.error_gain:g}"))
+        x = w - 12.0
+        for color, text in reversed(entries):
+            x -= 0.5 * 18 * len(text)  # about DejaVu Sans' advance at that size
+            self._text(text, x, y - 7, 18)
+            x -= 24
+            self._seg([x, x + 18], [y, y], color, 3)
+            x -= 14
+        # header band with the readouts
+        ax.add_patch(Rectangle((0, 0), w, HEADER, color=self._c("header"), lw=0, zorder=self._next()))
+        self._seg([0, w], [HEADER - 1, HEADER - 1], "grid", 1)
+        env = ren.env
+        clock = f"t = {st['t']:5.2f} s / {env.n_steps * env.Ts:.2f} s   (k = {st['k']})"
+        self._text(clock, w - 10, 8, 20, "muted", ha="right")
+        room = w - 10 - 0.5 * 20 * len(clock) - 24
+        titles = ["RT-robot, top view" + (f"  \u00b7  {ren.label}" if ren.label else ""),
+                  f"RT-robot  \u00b7  {ren.label}" if ren.label else "RT-robot", "RT-robot"]  # fmt: skip
+        title = next((t for t in titles if 0.5 * 22 * len(t) <= room), titles[-1])
+        self._text(title, 10, 6, 22)
+        e_r, e_phi = (float(v) for v in st["err"])
+        self._text(f"error   r_d - r = {format_length(e_r)}     r_d (phi_d - phi) = {format_length(e_phi)}", 10, 28,
+                   20)  # fmt: skip
+        if st["status"] != 0:
+            from ..sim.metrics import STATUS_REASONS
+
+            self._text(f"DIVERGED: {STATUS_REASONS.get(st['status'], '?')}", 10, 46, 20, "alert")
+        else:
+            f = st["f"]
+            self._text(f"delivered   F = {f[0]:+8.2f} N     T = {f[1]:+8.2f} N m", 10, 46, 20, "muted")
+        self.canvas.draw()
+        rgba = np.asarray(self.canvas.buffer_rgba())
+        out = np.empty((h, w, 3), dtype=np.uint8)  # the canvas may round a size by a pixel: pad with the background
+        out[:] = COLORS["background"]
+        hh, ww = min(h, rgba.shape[0]), min(w, rgba.shape[1])
+        out[:hh, :ww] = rgba[:hh, :ww, :3]
+        return out
 
 
 # ---------------------------------------------------------------------------
