@@ -157,6 +157,10 @@ def run_episode(
 ) -> Episode:
     """One episode of ``spec`` on the fixed ``scenario`` (fresh env, fresh policy, fixed seed).
 
+    A policy that raises anything (``SystemExit`` and ``KeyboardInterrupt`` included) while it
+    is built or while it acts gives a failed :class:`Episode`; only a real interruption of the
+    run (:func:`~sosmc_gym.bench.backends.must_propagate`) is re-raised.
+
     Parameters
     ----------
     spec : PolicySpec
@@ -170,9 +174,9 @@ def run_episode(
     keep_series : bool
         Keep the ``t``, ``q``, ``q_d`` time series in :attr:`Episode.series`.
 
-    A policy that raises anything (``SystemExit`` and ``KeyboardInterrupt`` included) while it
-    is built or while it acts gives a failed :class:`Episode`; only a real interruption of the
-    run (:func:`~sosmc_gym.bench.backends.must_propagate`) is re-raised.
+    Returns
+    -------
+    Episode
     """
     from ...envs.evaluation import evaluate
     from ..backends import must_propagate
