@@ -414,3 +414,18 @@ def test_soft_start_of_a_shipped_residual_agent() -> None:
     soft = evaluate(SoftStart(agent, lam=10.0), context=ctx)
     assert not soft.diverged
     assert not np.array_equal(soft.series["u"], evaluate(agent, context=ctx).series["u"])
+
+
+def test_the_docs_example_runs_as_it_says() -> None:
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parent.parent / "docs" / "controllers.md"
+    if not page.is_file():
+        pytest.skip("no docs/ beside the tests")
+    section = page.read_text().split("## Soft start", 1)[1]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    scope: dict = {"print": lambda *a: None}
+    exec(compile(code, str(page), "exec"), scope)  # the page's own example, from this checkout
+    assert math.isclose(scope["plain"].rms_r, 0.0493, rel_tol=0.01)
+    assert math.isclose(scope["soft"].rms_r, 3.4e-6, rel_tol=0.02)
+    assert math.isclose(scope["soft"].rms_phi, 6.9e-6, rel_tol=0.02)

@@ -14,9 +14,10 @@ reference, its reward and the benchmark metric (the RMS against ``q_d``) are not
 Where the filter acts:
 
 - **Policies of the env's own observations** (the controllers, the ILC, a callable, a plain SB3 model of
-  ``RTRobot-v0``): in the policy, on the observation it is given (:class:`~sosmc_gym.controllers.prefilter.
-  SoftStartFilter`), one row or a batch of rows (``compute(obs, episode_start)`` of the batched controllers; each
-  row records its own offsets where its ``episode_start`` is True). Time is counted in calls, one per sample.
+  ``RTRobot-v0``): in the policy, on the observation it is given
+  (:class:`~sosmc_gym.controllers.prefilter.SoftStartFilter`), one row or a batch of rows (``compute(obs,
+  episode_start)`` of the batched controllers; each row records its own offsets where its ``episode_start`` is
+  True). Time is counted in calls, one per sample.
 - **Agents with their own task wrappers** (a :class:`~sosmc_gym.policies.agents.LoadedAgent`: residual agents,
   whose base controller runs inside the env, and direct ones): in the env, beneath the agent's wrappers
   (:meth:`SoftStart.wrap_env` puts a :class:`SoftStartObservation` directly on the RTRobot env, then the agent's
