@@ -221,10 +221,13 @@ def _numba_cache_path(py_file: str) -> str | None:
     if not HAVE_NUMBA:
         return None
     try:
-        from numba.core.caching import CacheImpl
+        from numba.core import caching
     except ImportError:  # pragma: no cover - another numba layout
         return None
-    for cls in CacheImpl._locator_classes:
+    # numba's search order (numba.core.caching.CacheImpl), by the locators' public names
+    names = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator", "IPythonCacheLocator",
+             "ZipCacheLocator")  # fmt: skip
+    for cls in [getattr(caching, n) for n in names if hasattr(caching, n)]:
         try:
             locator = cls.from_function(_numba_cache_path, py_file)
         except Exception:  # a locator that cannot look (numba's own search would fail there as well)
