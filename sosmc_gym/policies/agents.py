@@ -892,7 +892,7 @@ _VECNORMALIZE_CLASSES = {
     ("stable_baselines3.common.running_mean_std", "RunningMeanStd"),
 }
 #: Modules whose classes a saved ``VecNormalize``'s spaces and random generators refer to, read likewise.
-_VECNORMALIZE_DATA_MODULES = ("gymnasium.spaces.", "numpy.random.")
+_VECNORMALIZE_DATA_MODULES = ("gymnasium.spaces.", "gym.spaces.", "numpy.random.")  # gym: SB3 < 2.0's files
 
 
 class _VecNormalizeUnpickler(pickle.Unpickler):
