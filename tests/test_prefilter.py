@@ -40,6 +40,11 @@ from sosmc_gym.sim.params import GainParams
 TUNED_GAINS = GainParams(K_p=(1580.79, 1586.34), K_d=(40.838, 17.706), Omega=(40.695, 1165.28),
                          Lambda=(1.35005, 4.08209), K_s=(45.409, 55.896), Phi=(0.287395, 0.342873))  # fmt: skip
 TUNED_GAMMA = 0.114247
+#: The recorded "modified SOSMC tuned" gains (sosmc_gym/bench/tuning/data/sosmc_modified_tuned.json, trial 995),
+#: rounded.
+MODIFIED_TUNED_GAINS = GainParams(K_p=(22.6419, 1893.12), K_d=(149.476, 27.3473), Omega=(2053.79, 305.055),
+                                  Lambda=(0.199082, 15.1768), K_s=(44.506, 5.4075), Phi=(1.84906, 0.0479239))
+MODIFIED_TUNED_GAMMA = 565.477
 
 
 def _offsets(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -429,3 +434,16 @@ def test_the_docs_example_runs_as_it_says() -> None:
     assert math.isclose(scope["plain"].rms_r, 0.0493, rel_tol=0.01)
     assert math.isclose(scope["soft"].rms_r, 3.4e-6, rel_tol=0.02)
     assert math.isclose(scope["soft"].rms_phi, 6.9e-6, rel_tol=0.02)
+
+
+@pytest.mark.parametrize("phase", [math.pi / 2, 3 * math.pi / 2])
+def test_tuned_modified_sosmc_survives_other_start_phases_with_the_soft_start(phase: float) -> None:
+    # measured: without the soft start both runs diverge; with it (lam = 10 1/s) 1.7 / 6.1 um and 1.8 / 6.3 um
+    ctx = Context().replace(**{"path.phase": phase})
+    plain = evaluate(AdaptiveSOSMC(gamma=MODIFIED_TUNED_GAMMA, gains=MODIFIED_TUNED_GAINS, modified=True),
+                     context=ctx)  # fmt: skip
+    soft = evaluate(SoftStart(AdaptiveSOSMC(gamma=MODIFIED_TUNED_GAMMA, gains=MODIFIED_TUNED_GAINS, modified=True),
+                              lam=10.0), context=ctx)  # fmt: skip
+    assert plain.diverged or math.hypot(plain.rms_r, plain.rms_phi) > 1e-3
+    assert not soft.diverged
+    assert math.hypot(soft.rms_r, soft.rms_phi) < 5e-5
