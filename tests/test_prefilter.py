@@ -43,7 +43,8 @@ TUNED_GAMMA = 0.114247
 #: The recorded "modified SOSMC tuned" gains (sosmc_gym/bench/tuning/data/sosmc_modified_tuned.json, trial 995),
 #: rounded.
 MODIFIED_TUNED_GAINS = GainParams(K_p=(22.6419, 1893.12), K_d=(149.476, 27.3473), Omega=(2053.79, 305.055),
-                                  Lambda=(0.199082, 15.1768), K_s=(44.506, 5.4075), Phi=(1.84906, 0.0479239))
+                                  Lambda=(0.199082, 15.1768), K_s=(44.506, 5.4075),
+                                  Phi=(1.84906, 0.0479239))  # fmt: skip
 MODIFIED_TUNED_GAMMA = 565.477
 
 
