@@ -140,16 +140,19 @@ def test_privileged_mpc_tracks_nominal_circle_below_1um():
 
 
 def test_offset_free_under_a_constant_unknown_force():
-    """The plant is the model plus a constant force: the estimate finds it, the tracking error goes to ~0."""
+    """The plant is the model plus a constant force: the estimate finds it and the tracking is that of the exact model
+    (the error the input-move weight leaves on the curve), while without the estimate the force leaves an offset."""
     d0 = (20.0, -8.0)
     plant = dataclasses.replace(nominal_model_context(), disturbance_r=Disturbance(d0=d0[0]),
                                 disturbance_phi=Disturbance(d0=d0[1]))  # fmt: skip
     with_est, without = MPC(), MPC(kappa=0.0)
     r1 = evaluate(with_est, context=plant)
     r0 = evaluate(without, context=plant)
+    exact = evaluate(MPC(), context=nominal_model_context())
     np.testing.assert_allclose(with_est.d_hat, d0, rtol=1e-4)
-    assert np.hypot(r1.rms_r, r1.rms_phi) < 1e-7
-    assert np.hypot(r0.rms_r, r0.rms_phi) > 100 * np.hypot(r1.rms_r, r1.rms_phi)
+    e1, e0, e_exact = (np.hypot(r.rms_r, r.rms_phi) for r in (r1, r0, exact))
+    assert e1 < 1.05 * e_exact
+    assert e0 > 100 * e1
 
 
 def test_actuator_limits_are_respected():

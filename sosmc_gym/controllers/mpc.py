@@ -44,6 +44,13 @@ from .base import command_to_action
 #: Model of the default (non-privileged) MPC: the Table 1 estimate with the nominal motors, no friction.
 NOMINAL_MODEL = "nominal"
 
+#: Default input-move weight of the nominal-model MPC: with less, a model inertia well above the plant's
+#: (``alpha`` near 1.5) can drive the loop into a limit cycle (docs/controllers.md#model-predictive-control).
+RHO_DECLARED = 1e-5
+
+#: Default input-move weight of the privileged MPC, whose model is the plant.
+RHO_PRIVILEGED = 1e-9
+
 
 # --------------------------------------------------------------------------------------------------
 # compiled kernels: the model, its discretization and the condensed prediction
@@ -206,7 +213,8 @@ class MPC:
         Factor on the weights of the last stage [1], >= 0.
     rho : float
         Weight of the input moves ``|(u_i - u_{i-1}) / u_max|^2`` [m^2, on the scale of the weighted errors],
-        > 0 (it keeps the QP strictly convex).
+        > 0 (it keeps the QP strictly convex). None: :data:`RHO_DECLARED` for the nominal model (robust to its
+        inertia error), :data:`RHO_PRIVILEGED` for the privileged one (the model is the plant).
     kappa : float
         Gain of the disturbance estimate in [0, 1] (0: no estimate; 1: deadbeat for a constant force).
     theta_hat : tuple of float
@@ -237,7 +245,7 @@ class MPC:
         w_q: tuple[float, float] = (1.0, 1.0),
         w_q_dot: tuple[float, float] = (1e-4, 1e-4),
         w_terminal: float = 1.0,
-        rho: float = 1e-7,
+        rho: float | None = None,
         kappa: float = 0.6,
         theta_hat: tuple[float, float, float] = THETA_HAT_NOMINAL,
         Ts: float = 0.01,
@@ -263,6 +271,8 @@ class MPC:
         self.w_q = tuple(_check_weight(f"w_q[{j}]", v) for j, v in enumerate(self._pair("w_q", w_q)))
         self.w_q_dot = tuple(_check_weight(f"w_q_dot[{j}]", v) for j, v in enumerate(self._pair("w_q_dot", w_q_dot)))
         self.w_terminal = _check_weight("w_terminal", w_terminal)
+        if rho is None:
+            rho = RHO_PRIVILEGED if self.privileged else RHO_DECLARED
         self.rho = _check_weight("rho", rho, positive=True)
         self.kappa = _check_weight("kappa", kappa)
         if self.kappa > 1:
