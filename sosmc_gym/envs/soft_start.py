@@ -122,7 +122,7 @@ class SoftStart:
         Rate of the start error's double pole [1/s]: a scalar, one per joint (2,), or, for a batch of ``N`` rows
         of a policy of the env's own observations, one per row (N, 1) / (N, 2). Finite and > 0.
     Ts : float, optional
-        Sample time [s]; by default :meth:`bind_env`'s env's, else the wrapped policy's ``Ts`` (a reference
+        Sample time [s] until :meth:`bind_env` sets the env's; by default the wrapped policy's ``Ts`` (a reference
         controller's, the ILC's controller's).
 
     Notes
