@@ -35,6 +35,8 @@ OPTIONAL_DEPENDENCIES: dict[str, str] = {
     "ray": "ray",
     "pyarrow": "parquet",
     "optuna": "tune",
+    "onnx": "deploy",
+    "onnxruntime": "deploy",
 }
 
 #: Exit status of a missing optional dependency.
@@ -52,6 +54,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("sosmc_gym.commands.train", "train a PPO/SAC/TD3 agent (residual on SOSMC/Kelly/PD or direct) on SB3"),
     "atlas": ("sosmc_gym.commands.atlas", "2-D robustness map over two context features: RMS and stability boundary"),
     "tune": ("sosmc_gym.commands.tune", "tune SOSMC's gains on suite 2.0's train set (Optuna), select on validation"),
+    "plant-server": ("sosmc_gym.commands.plant_server", "the simulator in real time over UDP, a stand-in for a rig"),
+    "run-experiment": ("sosmc_gym.commands.run_experiment", "a policy against a plant on the wall clock, with a log"),
+    "export": ("sosmc_gym.commands.export", "a policy as a folder for a rig: ONNX actor, base controller, contract"),
 }
 
 

@@ -8,7 +8,8 @@ Layers, lowest first (a module may import its own layer and the layers below it)
 2. ``sosmc_gym.controllers``: the reference laws
 3. ``sosmc_gym.envs``: the Gymnasium environments, wrappers, adapters, the episode runner
 4. ``sosmc_gym.policies``: ILC and the trained-agent loader
-5. ``sosmc_gym.bench`` and ``sosmc_gym.baselines``: scenarios, leaderboard, reproduction, sweeps, training
+5. ``sosmc_gym.bench``, ``sosmc_gym.baselines`` and ``sosmc_gym.deploy``: scenarios, leaderboard, reproduction,
+   sweeps, training, export and the real-time runner
 6. ``sosmc_gym.commands``, ``sosmc_gym.cli``: the command line
 7. ``sosmc_gym`` (``__init__``): the public names and the registrations
 
@@ -40,6 +41,7 @@ LAYERS: tuple[tuple[str, int], ...] = (
     ("sosmc_gym.policies", 4),
     ("sosmc_gym.bench", 5),
     ("sosmc_gym.baselines", 5),
+    ("sosmc_gym.deploy", 5),
     ("sosmc_gym.commands", 6),
     ("sosmc_gym.cli", 6),
     ("sosmc_gym", 7),
