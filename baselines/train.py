@@ -31,6 +31,7 @@ What a run does:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -38,7 +39,9 @@ import re
 import shlex
 import shutil
 import sys
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -711,8 +714,8 @@ def run(
     _check("--timesteps", args.timesteps, TIMESTEPS)
     for option, value in (("--eval-freq", args.eval_freq), ("--checkpoint-freq", args.checkpoint_freq)):
         _check(option, value, int_range(1, 10**10))
-    if args.resume is not None and not Path(args.resume).is_file():
-        raise SosmcError(f"--resume checkpoint not found: {str(args.resume)!r}")
+    if args.resume is not None:
+        check_resume_checkpoint(args.resume)
     context = getattr(args, "context", None)
     wrappers_spec(args.residual, tuple(args.scale), args.gamma_base, getattr(args, "observation", "full"),
                   getattr(args, "history", 0))  # checks
@@ -738,6 +741,29 @@ def run(
         claim.write(RUN_FILE, json.dumps({"command": _command(prog, argv), "pid": os.getpid(),
                                           "resume": None if args.resume is None else str(args.resume)}, indent=1))
         return _train(args, argv, prog, hp, task, name, out)
+
+
+def check_resume_checkpoint(path: str | os.PathLike[str]) -> None:
+    """Refuse a ``--resume`` checkpoint that is missing or not a whole Stable-Baselines3 zip (before the run).
+
+    The check of a model a fresh load makes (:func:`sosmc_gym.policies.agents.check_sb3_zip`; nothing is
+    unpickled): a truncated checkpoint is one line naming the file, not SB3's ``AssertionError: No data found``.
+
+    Raises
+    ------
+    SosmcError
+        The file does not exist, cannot be read, or is not a whole SB3 model zip.
+    """
+    from sosmc_gym.policies.agents import check_sb3_zip
+
+    p = Path(path)
+    if not p.is_file():
+        raise SosmcError(f"--resume checkpoint not found: {str(path)!r}")
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise SosmcError(f"--resume checkpoint {str(path)!r}: cannot read it: {exc.strerror or exc}") from None
+    check_sb3_zip(data, f"--resume checkpoint {str(path)!r}")
 
 
 def _check_device(device: str) -> None:
@@ -799,6 +825,32 @@ def avoid_openmp_clash() -> None:
         numba.threading_layer()  # raises ValueError while no layer is launched
     except ValueError:
         numba.config.THREADING_LAYER = "workqueue"
+
+
+@contextlib.contextmanager
+def tensorboard_errors_in_main_thread() -> Iterator[list[BaseException]]:
+    """Keep the TensorBoard writer thread's ``OSError`` (a full disk) off stderr while the block runs.
+
+    TensorBoard writes its event file in a thread of its own; when a write fails (``ENOSPC``), the thread
+    prints its traceback and stores the error, which the next log call raises in the training thread, so
+    the command already ends with its one-line error. The block gets the list of such errors (for a
+    failure that no later log call reported: :func:`_train` raises it). Other threads' errors are
+    printed as usual.
+    """
+    caught: list[BaseException] = []
+    previous = threading.excepthook
+
+    def hook(info: Any) -> None:
+        if isinstance(info.exc_value, OSError) and type(info.thread).__module__.startswith("tensorboard."):
+            caught.append(info.exc_value)
+            return
+        previous(info)
+
+    threading.excepthook = hook
+    try:
+        yield caught
+    finally:
+        threading.excepthook = previous
 
 
 def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict[str, Any], task: str, name: str,
@@ -902,7 +954,16 @@ def _train(args: argparse.Namespace, argv: list[str] | None, prog: str, hp: dict
     t0 = time.time()
     if not args.no_progress:
         callbacks = [*callbacks, progress_callback(rounded)]
-    model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=reset, tb_log_name=name)
+    with tensorboard_errors_in_main_thread() as tb_errors:
+        try:
+            model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=reset, tb_log_name=name)
+        except BaseException:  # a full disk, an interrupt: stop the TensorBoard thread before the error is shown
+            with contextlib.suppress(Exception):
+                model.logger.close()
+            raise
+        model.logger.close()  # writes the last events; a write that fails now raises here
+    if tb_errors:
+        raise tb_errors[0]
     wall = time.time() - t0
     venv.close()
     metadata["timesteps"] = int(model.num_timesteps)
