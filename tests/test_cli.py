@@ -321,7 +321,7 @@ def test_video_snapshot_png(tmp_path):
     r, c = ren.pixel(0.5, 0.25)  # at t = 0.5 s the effector is at the top of the circle
     patch = frame[r - 3 : r + 4, c - 3 : c + 4]
     assert np.any(np.all(patch == np.array(COLORS["effector"]), axis=-1))
-    bad = cli("video", "--revolutions", "0.5", "--at", "9", "--out", "robot.png", cwd=str(tmp_path))
+    bad = cli("video", "--revolutions", "0.5", "--at", "9", "--out", "late.png", cwd=str(tmp_path))
     assert bad.returncode == 2
     assert "--at must lie within the episode, 0 .. 1 s" in bad.stderr
 

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import io
 import sys
+from pathlib import Path
 from typing import Any
 
 from ..argtypes import ALPHA, GAMMA, REVOLUTIONS, SEED, TAU_E, TAU_M, float_range, int_range, nonempty_path
@@ -132,26 +134,51 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("output")
     g.add_argument("--out", "-o", type=nonempty_path, default="episode.png", metavar="FILE",
                    help="figure file; the suffix picks the format: .png, .pdf or .svg")
+    g.add_argument("--force", action="store_true", help="replace an existing --out file (default: refuse it)")
     g.add_argument("--dpi", type=int_range(10, 400), default=110, help="resolution of PNG output [dots per inch]")
     g.add_argument("--error-gain", type=float_range(0.0, 1e6, lo_open=True), default=None, metavar="G",
                    help="magnification of the tracking error in the xy panel (default: automatic, 1-2-5 steps)")
+
+
+def check_new_output(path: Path, force: bool) -> Path:
+    """Refuse an existing ``--out`` file unless ``force`` (checked before the episode runs)."""
+    if path.exists() and not force:
+        raise SosmcError(f"--out {str(path)!r} exists; choose another name or pass --force to replace it")
+    return path
+
+
+def write_output(path: Path, data: bytes, force: bool) -> Path:
+    """Write a finished ``--out`` file whole (:func:`~sosmc_gym.bench.export.write_new`).
+
+    The bytes go to a temporary file beside ``path``, linked to the name only if it is still free (or, with
+    ``force``, renamed over it): an interrupted or failed run leaves no partial file at ``path``.
+    """
+    from ..bench.export import write_new
+
+    try:
+        return write_new(path, data, force=force)
+    except SosmcError:  # the name was free when the run started
+        raise SosmcError(f"--out {str(path)!r} appeared while this run was writing it (another run?); nothing "
+                         "was written: choose another name or pass --force to replace it") from None
 
 
 def run(args: argparse.Namespace) -> int:
     """Simulate one episode with the controller's internals recorded and write the figure; returns 0."""
     from rich.console import Console
 
-    from ..bench.plotting import PLOT_FORMATS, check_output_path, rollout_with_internals, save_episode_plot
+    from ..bench.plotting import PLOT_FORMATS, check_output_path, plot_episode, rollout_with_internals
 
     controller, env_kwargs = episode_from_args(args)
-    out = check_output_path(args.out, PLOT_FORMATS)  # fail before simulating
+    out = check_new_output(check_output_path(args.out, PLOT_FORMATS), args.force)  # fail before simulating
     if args.error_gain is not None and not args.error_gain > 0:
         raise SosmcError(f"--error-gain must be > 0, got {args.error_gain!r}")
     console = Console(stderr=True)  # stdout keeps only the results
     busy = console.status(f"simulating {args.policy} and drawing the figure ...".replace("[", "\\["))
     with busy if console.is_terminal else contextlib.nullcontext():
         ro = rollout_with_internals(controller, seed=args.seed, **env_kwargs)
-        path = save_episode_plot(ro, out, dpi=args.dpi, error_gain=args.error_gain)
+        buf = io.BytesIO()  # drawn whole, then written at once: never a partial file at --out
+        plot_episode(ro, error_gain=args.error_gain).savefig(buf, format=out.suffix.lower()[1:], dpi=args.dpi)
+        path = write_output(out, buf.getvalue(), args.force)
     res = ro.result
     if res.diverged:
         summary = f"diverged at t = {res.divergence_time:.2f} s ({res.reason})"

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import io
 import math
 import os
+import shutil
 import sys
+import tempfile
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -15,7 +18,8 @@ import numpy as np
 from ..argtypes import SizeType, float_range, nonempty_path
 from ..envs.rendering import HEADER, HEIGHT, WIDTH
 from ..errors import SosmcError
-from .plot import add_episode_arguments, episode_from_args
+from ..files import TMP_SUFFIX
+from .plot import add_episode_arguments, check_new_output, episode_from_args, write_output
 
 EXAMPLES = """\
 examples:
@@ -33,11 +37,11 @@ FRAME_SIZE = SizeType(min_size=(200, HEADER + 100), max_size=(3840, 2160))
 
 
 class _PNGWriter:
-    """Keeps the frame of the scheduled sample and writes it as a PNG picture."""
+    """Keeps the frame of the scheduled sample and writes it as a PNG picture (whole, at once: :func:`write_output`)."""
 
-    def __init__(self, path: Any) -> None:
+    def __init__(self, path: Any, force: bool = False) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.force = force
         self.frame: np.ndarray | None = None
         self.n_frames = 0
 
@@ -49,8 +53,51 @@ class _PNGWriter:
         if self.frame is not None:
             from PIL import Image
 
-            Image.fromarray(self.frame).save(self.path)
+            buf = io.BytesIO()
+            Image.fromarray(self.frame).save(buf, format="PNG")
+            self.frame = None
+            write_output(self.path, buf.getvalue(), self.force)
         return self.path
+
+
+class _FileVideoWriter:
+    """A :class:`~sosmc_gym.envs.rendering.VideoWriter` that streams into a hidden folder beside the target.
+
+    :meth:`close` finishes the video there and writes it to the target name whole (:func:`write_output`:
+    refused if the name was taken meanwhile, unless ``force``); :meth:`discard` (an error, an interrupt) removes
+    the folder, so that a failed run leaves neither a partial file at the target nor a temporary one.
+    """
+
+    def __init__(self, path: Path, fps: float, force: bool) -> None:
+        from ..envs.rendering import VideoWriter
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.force = force
+        self.folder = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent))
+        try:
+            self.writer = VideoWriter(self.folder / path.name, fps=fps)
+        except BaseException:
+            self.discard()
+            raise
+        self.fell_back = self.writer.fell_back
+        self.path = path.with_name(self.writer.path.name)  # the .gif of a fallback
+
+    @property
+    def n_frames(self) -> int:
+        return self.writer.n_frames
+
+    def append(self, frame: np.ndarray) -> None:
+        self.writer.append(frame)
+
+    def close(self) -> Path:
+        try:
+            written = self.writer.close()
+            return write_output(self.path, Path(written).read_bytes(), self.force)
+        finally:
+            self.discard()
+
+    def discard(self) -> None:
+        shutil.rmtree(self.folder, ignore_errors=True)
 
 
 class _WindowClosed(Exception):
@@ -117,6 +164,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--out", "-o", type=nonempty_path, default="rtrobot.mp4", metavar="FILE",
                    help="video file: .mp4 or .webm (ffmpeg, from imageio-ffmpeg), or .gif; "
                         "without an ffmpeg encoder a .gif is written instead; .png writes one frame (see --at)")
+    g.add_argument("--force", action="store_true", help="replace an existing --out file (default: refuse it)")
     g.add_argument("--at", type=float_range(0.0, 1e6, unit="s"), default=None, metavar="T",
                    help="time of the frame a .png output shows [s] (default: the end of the episode)")
     g.add_argument("--window", "-w", action="store_true",
@@ -145,7 +193,7 @@ def run(args: argparse.Namespace) -> int:
     from ..bench.plotting import policy_label
     from ..envs.env import RTRobotEnv
     from ..envs.evaluation import evaluate
-    from ..envs.rendering import VIDEO_FORMATS, RTRobotRenderer, VideoWriter, ffmpeg_available
+    from ..envs.rendering import VIDEO_FORMATS, RTRobotRenderer, ffmpeg_available
 
     controller, env_kwargs = episode_from_args(args)
     width, height = _parse_size(args.size)
@@ -158,6 +206,11 @@ def run(args: argparse.Namespace) -> int:
     suffix = Path(args.out).suffix.lower()
     if not args.window and suffix not in (*VIDEO_FORMATS, ".png"):
         raise SosmcError(f"Unsupported output file {args.out!r}: the suffix must be one of {[*VIDEO_FORMATS, '.png']}")
+    if args.window and args.force:
+        raise SosmcError("--force replaces an --out file; --window writes none")
+    if not args.window:  # the file written: an .mp4 or .webm without ffmpeg is a .gif beside it
+        fallback = suffix in (".mp4", ".webm") and not ffmpeg_available()
+        check_new_output(Path(args.out).with_suffix(".gif") if fallback else Path(args.out), args.force)
     env = RTRobotEnv(**env_kwargs)
     label = policy_label(controller)
     renderer = RTRobotRenderer(env, width=width, height=height, error_gain=args.error_gain, label=label,
@@ -182,14 +235,14 @@ def run(args: argparse.Namespace) -> int:
         if not 0 <= k_at <= env.n_steps:
             raise SosmcError(f"--at must lie within the episode, 0 .. {t_end:g} s, got {args.at!r}")
         counts = Counter({k_at: 1})
-        writer = _PNGWriter(args.out)
+        writer = _PNGWriter(args.out, args.force)
 
         def sink() -> None:
             writer.append(renderer.frame())
     else:
         if suffix != ".gif" and not ffmpeg_available():
             print("no ffmpeg encoder found (pip install imageio-ffmpeg): writing an animated GIF instead")
-        writer = VideoWriter(args.out, fps=args.fps)
+        writer = _FileVideoWriter(Path(args.out), args.fps, args.force)
 
         def sink() -> None:
             writer.append(renderer.frame())
@@ -220,8 +273,8 @@ def run(args: argparse.Namespace) -> int:
                 path = writer.close()
                 writer = None
     finally:
-        if writer is not None:
-            writer.close()
+        if isinstance(writer, _FileVideoWriter):  # the episode failed or was interrupted: no file, not a partial one
+            writer.discard()
         renderer.close()
     if result.diverged:
         print(f"{label}: diverged at t = {result.divergence_time:.2f} s ({result.reason})")
