@@ -119,14 +119,14 @@ def test_condensed_prediction_is_the_first_order_rollout():
     x0 = np.array([0.6, 0.2, 0.1, 0.5, 10.0, 40.0])
     U = rng.uniform(-50, 50, (n, 2))
     X, A, B = np.empty((n + 1, 6)), np.empty((n, 6, 6)), np.empty((n, 6, 2))
-    linearize_rollout(x0, U, c, 0.0, 0.01, 4, _FD_X, _FD_U, X, A, B)
+    linearize_rollout(x0, U, c, 0.0, 0.01, 4, _FD_X, _FD_U, X, A, B, np.zeros((n, 2)))
     S = np.empty((n, 6, 2 * n))
     condense(A, B, S)
     dU = rng.normal(size=(n, 2))
     errs = []
     for eps in (1e-1, 1e-2):
         X2 = np.empty((n + 1, 6))
-        linearize_rollout(x0, U + eps * dU, c, 0.0, 0.01, 4, _FD_X, _FD_U, X2, A.copy(), B.copy())
+        linearize_rollout(x0, U + eps * dU, c, 0.0, 0.01, 4, _FD_X, _FD_U, X2, A.copy(), B.copy(), np.zeros((n, 2)))
         errs.append(np.max(np.abs(X2[1:] - X[1:] - eps * S @ dU.reshape(-1))))
     assert errs[1] < errs[0] / 50  # second order in the move
     assert np.allclose(S[0, :, 2:], 0.0)  # causal: x_1 does not depend on u_1 .. u_{N-1}
@@ -153,6 +153,14 @@ def test_offset_free_under_a_constant_unknown_force():
     e1, e0, e_exact = (np.hypot(r.rms_r, r.rms_phi) for r in (r1, r0, exact))
     assert e1 < 1.05 * e_exact
     assert e0 > 100 * e1
+
+
+def test_rate_estimate_follows_a_varying_force():
+    """A sinusoidal force on the exact model: the ramp (beta > 0) lags it less than the constant estimate."""
+    plant = dataclasses.replace(nominal_model_context(), disturbance_r=Disturbance(d1=30.0, f_d=0.5),
+                                disturbance_phi=Disturbance(d1=10.0, f_d=0.7, p_d=1.0))  # fmt: skip
+    ramp, const = (evaluate(MPC(beta=b), context=plant) for b in (0.1, 0.0))
+    assert np.hypot(ramp.rms_r, ramp.rms_phi) < 0.5 * np.hypot(const.rms_r, const.rms_phi)
 
 
 def test_actuator_limits_are_respected():
@@ -198,6 +206,8 @@ def test_reference_comes_from_the_bound_env():
         ({"rho": 0.0}, "rho must be a finite number > 0"),
         ({"kappa": 1.5}, r"kappa must be in \[0, 1\]"),
         ({"kappa": -0.1}, "kappa"),
+        ({"beta": 2.0}, r"beta must be in \[0, 1\]"),
+        ({"beta": -1.0}, "beta"),
         ({"model": "true"}, "model must be 'nominal' or a Context"),
         ({"model": 3}, "model must be"),
         ({"theta_hat": (15.0, 5.0)}, "theta_hat must be 3 finite numbers"),

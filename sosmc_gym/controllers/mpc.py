@@ -11,8 +11,10 @@ Once per sample (:meth:`MPC.compute`):
 
 1. **Estimate.** ``x_pred = Phi(x_hat_{k-1}, u_{k-1})`` (the model over one sample); the motor forces
    ``F, T`` (not measured) are taken from ``x_pred``, ``q, q_dot`` from the measurement. The velocity
-   innovation ``e = q_dot - q_dot_pred`` updates the disturbance, ``d_hat += kappa S_d^{-1} e`` with
-   ``S_d = d q_dot_pred / d d`` (a deadbeat estimate of a constant force for ``kappa = 1``).
+   innovation ``e = q_dot - q_dot_pred`` updates the disturbance and its rate (an alpha-beta filter),
+   ``d_hat += Ts d_dot_hat + kappa S_d^{-1} e``, ``d_dot_hat += (beta / Ts) S_d^{-1} e``, with
+   ``S_d = d q_dot_pred / d d`` (a deadbeat estimate of a constant force for ``kappa = 1, beta = 0``); the
+   prediction holds the disturbance as the ramp ``d_hat + (t - t_k) d_dot_hat``.
 2. **Linearize.** Roll the model out from ``x_hat_k`` over the horizon with the previous solution shifted by
    one sample, ``x_bar_{i+1} = Phi(x_bar_i, u_bar_i)``, and take ``A_i, B_i`` of ``Phi`` along it (forward
    differences of the discretized map). ``Phi`` is ``substeps`` classical RK4 steps per sample with the
@@ -116,13 +118,16 @@ def linearize_rollout(
     X: np.ndarray,
     A: np.ndarray,
     B: np.ndarray,
+    D: np.ndarray,
 ) -> None:
     """Roll the model out from ``x0`` under ``U`` (N, 2) into ``X`` (N + 1, 6) and linearize ``Phi`` along it.
 
     ``A[i] = d Phi / d x`` (6, 6) and ``B[i] = d Phi / d u`` (6, 2) at ``(X[i], U[i])``, sample ``i`` starting at
-    ``t0 + i Ts``, by forward differences with steps ``max(FD_REL |v|, floor)``.
+    ``t0 + i Ts``, by forward differences with steps ``max(FD_REL |v|, floor)``. ``D[i]`` (N, 2) is added to the
+    model's constant disturbance over sample ``i`` [N, N m] (the disturbance estimate's ramp).
     """
     n = U.shape[0]
+    cc = c.copy()
     xp = np.empty(N_STATE)
     up = np.empty(2)
     fp = np.empty(N_STATE)
@@ -130,19 +135,21 @@ def linearize_rollout(
         X[0, j] = x0[j]
     for i in range(n):
         t = t0 + i * Ts
-        discrete_step_into(X[i], U[i], c, t, Ts, substeps, X[i + 1])
+        cc[C_D0] = c[C_D0] + D[i, 0]
+        cc[C_D0 + 1] = c[C_D0 + 1] + D[i, 1]
+        discrete_step_into(X[i], U[i], cc, t, Ts, substeps, X[i + 1])
         for m in range(N_STATE):
             e = max(FD_REL * abs(X[i, m]), fd_x[m])
             xp[:] = X[i]
             xp[m] += e
-            discrete_step_into(xp, U[i], c, t, Ts, substeps, fp)
+            discrete_step_into(xp, U[i], cc, t, Ts, substeps, fp)
             for j in range(N_STATE):
                 A[i, j, m] = (fp[j] - X[i + 1, j]) / e
         for m in range(2):
             e = max(FD_REL * abs(U[i, m]), fd_u[m])
             up[:] = U[i]
             up[m] += e
-            discrete_step_into(X[i], up, c, t, Ts, substeps, fp)
+            discrete_step_into(X[i], up, cc, t, Ts, substeps, fp)
             for j in range(N_STATE):
                 B[i, j, m] = (fp[j] - X[i + 1, j]) / e
 
@@ -217,6 +224,9 @@ class MPC:
         inertia error), :data:`RHO_PRIVILEGED` for the privileged one (the model is the plant).
     kappa : float
         Gain of the disturbance estimate in [0, 1] (0: no estimate; 1: deadbeat for a constant force).
+    beta : float
+        Gain of the estimate's rate ``d_dot_hat`` in [0, 1] (an alpha-beta filter: the disturbance is predicted
+        as a ramp over the sample and the horizon; 0: a constant).
     theta_hat : tuple of float
         Inertial parameters of the nominal model [kg, kg m, kg m^2] (only with ``model="nominal"``).
     Ts : float
@@ -247,6 +257,7 @@ class MPC:
         w_terminal: float = 1.0,
         rho: float | None = None,
         kappa: float = 0.6,
+        beta: float = 0.1,
         theta_hat: tuple[float, float, float] = THETA_HAT_NOMINAL,
         Ts: float = 0.01,
         u_max: tuple[float, float] = DEFAULT_U_MAX,
@@ -277,6 +288,9 @@ class MPC:
         self.kappa = _check_weight("kappa", kappa)
         if self.kappa > 1:
             raise SosmcError(f"kappa must be in [0, 1], got kappa={kappa!r}")
+        self.beta = _check_weight("beta", beta)
+        if self.beta > 1:
+            raise SosmcError(f"beta must be in [0, 1], got beta={beta!r}")
         if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and Ts > 0):
             raise SosmcError(f"Ts must be a finite number > 0 [s], got Ts={Ts!r}")
         self.Ts = float(Ts)
@@ -325,7 +339,7 @@ class MPC:
         """The settings, for result provenance."""
         return {"controller": self.name, "exposure": self.exposure, "horizon": self.horizon,
                 "substeps": self.substeps, "w_q": list(self.w_q), "w_q_dot": list(self.w_q_dot),
-                "w_terminal": self.w_terminal, "rho": self.rho, "kappa": self.kappa,
+                "w_terminal": self.w_terminal, "rho": self.rho, "kappa": self.kappa, "beta": self.beta,
                 "theta_hat": None if self.privileged else list(self.model_context.theta), "Ts": self.Ts}  # fmt: skip
 
     # -- the model (for tests and plots) ------------------------------------
@@ -361,6 +375,7 @@ class MPC:
         self._x_hat: np.ndarray | None = None
         self._u_prev = np.zeros(2)
         self._d_hat = np.zeros(2)
+        self._d_dot = np.zeros(2)
         self._U = np.zeros((self.horizon, 2))
         self._solver = None
         self.solve_times = []
@@ -370,6 +385,11 @@ class MPC:
     def d_hat(self) -> np.ndarray:
         """The disturbance estimate [N, N m] (a copy)."""
         return self._d_hat.copy()
+
+    @property
+    def d_dot_hat(self) -> np.ndarray:
+        """The rate of the disturbance estimate [N/s, N m/s] (a copy)."""
+        return self._d_dot.copy()
 
     @property
     def x_hat(self) -> np.ndarray:
@@ -399,7 +419,7 @@ class MPC:
             x[4:6] = 0.0
             return x
         t_prev = (self._k - 1) * self.Ts
-        c = self.coefficients(self._d_hat)
+        c = self.coefficients(self._d_hat + 0.5 * self.Ts * self._d_dot)
         pred = np.empty(N_STATE)
         discrete_step_into(self._x_hat, self._u_prev, c, t_prev, self.Ts, self.substeps, pred)
         if self.kappa > 0:
@@ -415,7 +435,9 @@ class MPC:
                 cp[C_D0 + m] -= 2.0 * e
                 discrete_step_into(self._x_hat, self._u_prev, cp, t_prev, self.Ts, self.substeps, tmp)
                 S[:, m] = (S[:, m] - tmp[2:4]) / (2.0 * e)
-            self._d_hat = self._d_hat + self.kappa * np.linalg.solve(S, q_dot - pred[2:4])
+            delta = np.linalg.solve(S, q_dot - pred[2:4])
+            self._d_hat = self._d_hat + self.Ts * self._d_dot + self.kappa * delta
+            self._d_dot = self._d_dot + (self.beta / self.Ts) * delta
         x[4:6] = pred[4:6]
         return x
 
@@ -447,13 +469,16 @@ class MPC:
             )
         x_hat = self._estimate(o[O_Q : O_Q + 2], o[O_Q_DOT : O_Q_DOT + 2])
         c = self.coefficients(self._d_hat)
+        D = np.outer((np.arange(n) + 0.5) * self.Ts, self._d_dot)
+        if self.beta > 0:
+            c[C_EXT] = 1.0
         U_bar = np.empty((n, 2))
         U_bar[:-1] = self._U[1:]
         U_bar[-1] = self._U[-1]
         X = np.empty((n + 1, N_STATE))
         A = np.empty((n, N_STATE, N_STATE))
         B = np.empty((n, N_STATE, 2))
-        linearize_rollout(x_hat, U_bar, c, k * self.Ts, self.Ts, self.substeps, _FD_X, _FD_U, X, A, B)
+        linearize_rollout(x_hat, U_bar, c, k * self.Ts, self.Ts, self.substeps, _FD_X, _FD_U, X, A, B, D)
         S = np.empty((n, N_STATE, 2 * n))
         condense(A, B, S)
         u_max = np.asarray(self.u_max)
