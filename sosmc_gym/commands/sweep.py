@@ -1,6 +1,7 @@
-"""``sosmc-gym sweep``: multi-seed x algorithm x configuration RL training on Ray Tune (or locally).
+"""``sosmc-gym sweep``: multi-seed x algorithm x configuration RL training, locally or on Ray Tune.
 
-Example (a residual-PPO sweep over two learning rates, three seeds, on a local Ray runtime)::
+Example (a residual-PPO sweep over two learning rates, three seeds, in a process pool on this machine;
+``--backend ray`` runs it on Ray Tune, the ``ray`` extra)::
 
     sosmc-gym sweep --algo ppo --residual sosmc --seeds 0 1 2 --timesteps 200000 \\
         --grid learning_rate=1e-4,3e-4 --out runs/sweeps/lr
@@ -42,6 +43,7 @@ def grid_axis(text: str) -> str:
 
     key = text.partition("=")[0].strip()
     try:
+        parse_grid_axis(text)  # the form: a key and values, none empty (``lr=1e-4,`` is refused, not shortened)
         if not is_context_axis(key):
             try:
                 return check_grid_axis(text)
@@ -87,8 +89,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenarios", type=nonempty_str, default=None,
                    help="comma-separated leaderboard scenarios to evaluate on (default: the whole suite)")
     p.add_argument("--out", type=nonempty_path, default=Path("runs/sweeps/sweep"), help="sweep folder")
-    p.add_argument("--backend", choices=("ray", "local"), default="ray",
-                   help="Ray Tune, or a process pool on this machine (no Ray needed)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="a process pool on this machine, or Ray Tune (the 'ray' extra: pip install 'sosmc-gym[ray]')")
     p.add_argument("--address", type=nonempty_str, default=None,
                    help="Ray cluster to join ('auto', 'host:6379', 'ray://host:10001'); default: a local runtime")
     p.add_argument("--num-cpus", type=WORKERS, default=None,
@@ -134,10 +136,12 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from ..bench.sweep.results import CONTEXT_METRICS, METRICS
-    from ..bench.sweep.run import run_sweep
+    from ..bench.sweep.run import check_ray_installed, run_sweep
     from ..tables import PrintedTable, output_width
 
     spec = build_spec(args)
+    if args.backend == "ray":
+        check_ray_installed()  # one line and exit 3 without Ray, before anything is printed or written
     console = Console()
     console.print(f"sweep: {len(spec.trials())} trials ({len(spec.groups())} configurations x "
                   f"{len(spec.seeds)} seeds), {spec.timesteps} steps each, backend {args.backend}, out {args.out}")

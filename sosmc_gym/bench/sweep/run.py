@@ -1,4 +1,4 @@
-"""Run a sweep on Ray Tune (``backend="ray"``) or on a local process pool (``backend="local"``).
+"""Run a sweep on a local process pool (``backend="local"``, the default) or on Ray Tune (``backend="ray"``).
 
 Both backends run the same trial function (:func:`sosmc_gym.bench.sweep.trial.run_trial`): for the
 same :class:`~sosmc_gym.bench.sweep.spec.SweepSpec` they train the same agents from the same seeds.
@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import SosmcError
+from ...files import atomic_write
 from .results import metrics_for, summarize_groups, trial_record, write_results
 from .spec import SweepSpec, TrialConfig
 from .trial import local_trial, suite_reference, trial_slug, tune_trainable
@@ -48,19 +49,46 @@ SCHEDULERS = ("fifo", "asha")
 TUNE_NAME = "sweep"
 
 
-def _check_spec_file(out_dir: Path, spec: SweepSpec, resume: bool) -> None:
+def _check_spec_file(out_dir: Path, spec: SweepSpec, resume: bool) -> bool:
+    """Refuse a folder that holds another sweep (or this one, without ``resume``); True if ``spec.json`` is new."""
     path = out_dir / "spec.json"
-    if path.exists():
-        saved = json.loads(path.read_text())
-        if not resume:
-            raise SosmcError(f"{str(out_dir)!r} already holds a sweep; pass resume=True (--resume) to continue "
-                             "it, or choose another output folder")
-        if saved != json.loads(json.dumps(spec.to_dict())):
-            raise SosmcError(f"cannot resume {str(out_dir)!r} with a different sweep: saved {saved}, "
-                             f"requested {spec.to_dict()}")
-    else:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(spec.to_dict(), indent=1))
+    if not path.exists():
+        return True
+    saved = json.loads(path.read_text())
+    if not resume:
+        raise SosmcError(f"{str(out_dir)!r} already holds a sweep; pass resume=True (--resume) to continue "
+                         "it, or choose another output folder")
+    if saved != json.loads(json.dumps(spec.to_dict())):
+        raise SosmcError(f"cannot resume {str(out_dir)!r} with a different sweep: saved {saved}, "
+                         f"requested {spec.to_dict()}")
+    return False
+
+
+def _write_spec_file(out_dir: Path, spec: SweepSpec) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write(out_dir / "spec.json", json.dumps(spec.to_dict(), indent=1))
+
+
+def check_ray_installed() -> None:
+    """Refuse ``backend="ray"`` without Ray, before the sweep folder is written (looked up, not imported).
+
+    Raises
+    ------
+    gymnasium.error.DependencyNotInstalled
+        Ray (with Tune) is not installed (the command line's exit status 3: a missing optional dependency).
+    """
+    import importlib.util
+
+    from gymnasium.error import DependencyNotInstalled
+
+    try:
+        found = importlib.util.find_spec("ray") is not None and importlib.util.find_spec("ray.tune") is not None
+    except (ImportError, ValueError):  # a broken or blocked installation
+        found = False
+    if not found:
+        raise DependencyNotInstalled("the 'ray' backend needs Ray Tune: pip install 'sosmc-gym[ray]' (or "
+                                     "pip install 'ray[tune]'), or run the sweep on this machine with backend "
+                                     "'local' (the default)")
 
 
 def _trial_name(trial: Any) -> str:
@@ -173,7 +201,7 @@ def _run_ray(spec: SweepSpec, out_dir: Path, reference: Any, cpus_per_trial: flo
 def run_sweep(
     spec: SweepSpec,
     out_dir: str | Path,
-    backend: str = "ray",
+    backend: str = "local",
     *,
     address: str | None = None,
     num_cpus: int | None = None,
@@ -196,7 +224,8 @@ def run_sweep(
     out_dir : str or Path
         Sweep folder (``spec.json``, ``trials/``, ``tune/``, the result files).
     backend : str
-        ``"ray"`` (Ray Tune) or ``"local"`` (a process pool on this machine).
+        ``"local"`` (a process pool on this machine, the default) or ``"ray"`` (Ray Tune: the ``ray`` extra;
+        without it :class:`~gymnasium.error.DependencyNotInstalled` is raised before anything is written).
     address : str, optional
         Ray cluster to join (``"auto"``, ``"host:6379"``, ``"ray://host:10001"``); default: a
         local Ray runtime (or the one this process already runs).
@@ -240,13 +269,17 @@ def run_sweep(
         raise SosmcError(f"max_failures must be an integer >= 0, got {max_failures!r}")
     if not cpus_per_trial > 0:
         raise SosmcError(f"cpus_per_trial must be > 0, got {cpus_per_trial!r} [CPUs]")
+    if backend == "ray":
+        check_ray_installed()
     out = Path(out_dir).resolve()
-    _check_spec_file(out, spec, resume)
+    new_spec = _check_spec_file(out, spec, resume)
     t0 = time.perf_counter()
     names = spec.scenario_names()
     owns_ray = False
     try:
         if backend == "local":
+            if new_spec:
+                _write_spec_file(out, spec)
             with LocalBackend(num_cpus) as pool:
                 reference = suite_reference(names, pool)
                 info = pool.describe()
@@ -254,6 +287,8 @@ def run_sweep(
         else:
             owns_ray = init_ray(address, num_cpus)
             ray_backend = RayBackend(address)  # reuses the runtime just started or joined
+            if new_spec:  # written once Ray runs: a cluster that cannot be reached leaves no sweep folder behind
+                _write_spec_file(out, spec)
             info = {**ray_backend.describe(), "cpus_per_trial": cpus_per_trial, "scheduler": scheduler}
             reference = suite_reference(names, ray_backend)
             records = _run_ray(spec, out, reference, cpus_per_trial, max_failures, resume, scheduler,

@@ -59,14 +59,24 @@ def parse_assignment(text: str) -> tuple[str, Any]:
 
 
 def parse_grid_axis(text: str) -> tuple[str, tuple[Any, ...]]:
-    """``"key=v1,v2,..."`` -> ``(key, (v1, v2, ...))`` with JSON values."""
+    """``"key=v1,v2,..."`` -> ``(key, (v1, v2, ...))`` with JSON values.
+
+    Raises
+    ------
+    SosmcError
+        No ``=``, an empty key, no value, or an empty value (``lr=1e-4,``: a stray comma is not dropped).
+    """
     if "=" not in text:
         raise SosmcError(f"expected KEY=V1,V2,..., got {text!r}")
     key, values = text.split("=", 1)
-    vals = tuple(_json_value(v) for v in values.split(",") if v.strip())
-    if not key.strip() or not vals:
+    if not key.strip() or not values.strip():
         raise SosmcError(f"a grid axis needs a key and at least one value, got {text!r}")
-    return key.strip(), vals
+    parts = values.split(",")
+    empty = [i for i, v in enumerate(parts, 1) if not v.strip()]
+    if empty:
+        raise SosmcError(f"grid axis {text!r}: value {empty[0]} of {len(parts)} is empty (a stray comma?); "
+                         "give KEY=V1,V2,... without empty values")
+    return key.strip(), tuple(_json_value(v) for v in parts)
 
 
 #: Largest context file :func:`read_context_file` reads [bytes] (a context's JSON is about 2 kB).
