@@ -40,20 +40,19 @@ BASE_CONTROLLERS: dict[str, dict[str, float]] = {
 DEFAULT_RESIDUAL_SCALE = (10.0, 20.0)
 
 # Divisors that bring each feature of the extended observation to order one on the nominal
-# benchmark (measured standard deviations over an SOSMC gamma=100 episode, rounded).
-_OBS_SCALE = np.array([
+# benchmark (measured standard deviations over an SOSMC gamma=100 episode, rounded); public for the
+# batched tasks (:mod:`sosmc_gym.envs.residual_vec`) and the exported observation contract.
+OBS_SCALE = np.array([
     0.5, 0.5, 0.5, 1.5,            # r, phi, r_dot, phi_dot [m, rad, m/s, rad/s]
     0.5, 0.5, 0.5, 1.5, 2.0, 6.0,  # r_d, phi_d, r_dot_d, phi_dot_d, r_ddot_d, phi_ddot_d
     1e-4, 2e-4, 1e-3, 5e-3,        # rbar, phibar, rbar_dot, phibar_dot
 ])  # fmt: skip
-_U_SCALE = np.array([50.0, 100.0])  # u_base [N, N m]
-_S_SCALE = np.array([3e-4, 5e-4])  # s (SOSMC) [m, rad]
-_S_DOT_SCALE = np.array([1.5e-3, 7e-3])  # s_dot (SOSMC) or v (Kelly) [m/s, rad/s]
-_THETA_SCALE = 0.2  # relative deviation of theta_hat from the nominal model [1]
+U_SCALE = np.array([50.0, 100.0])  # u_base [N, N m]
+S_SCALE = np.array([3e-4, 5e-4])  # s (SOSMC) [m, rad]
+S_DOT_SCALE = np.array([1.5e-3, 7e-3])  # s_dot (SOSMC) or v (Kelly) [m/s, rad/s]
+THETA_SCALE = 0.2  # relative deviation of theta_hat from the nominal model [1]
 #: Every feature of the extended observation is clipped to [-OBS_CLIP, OBS_CLIP].
 OBS_CLIP = 10.0
-#: The feature divisors above, public for the batched tasks (:mod:`sosmc_gym.envs.residual_vec`).
-OBS_SCALE, U_SCALE, S_SCALE, S_DOT_SCALE, THETA_SCALE = _OBS_SCALE, _U_SCALE, _S_SCALE, _S_DOT_SCALE, _THETA_SCALE
 
 #: Names of the residual observation's features, in order (26 entries).
 RESIDUAL_OBS_NAMES = (
@@ -125,7 +124,7 @@ def s_scale(observation: str) -> np.ndarray:
     """The divisors of ``s`` [m, rad] in a residual observation kind (a copy): :data:`S_SCALE`, or
     :data:`S_SCALE_WIDE` for ``"turning_wide"``."""
     check_residual_observation(observation)
-    return (S_SCALE_WIDE if observation == "turning_wide" else _S_SCALE).copy()
+    return (S_SCALE_WIDE if observation == "turning_wide" else S_SCALE).copy()
 
 
 def path_sense(phi_dot_d: np.ndarray | float) -> np.ndarray:
@@ -453,11 +452,11 @@ class ResidualAction(gym.Wrapper):
         rt = self._rt
         t = rt.t
         feat = np.concatenate([
-            np.asarray(obs, dtype=np.float64)[:N_OBS] / _OBS_SCALE,
-            self._u_base / _U_SCALE,
+            np.asarray(obs, dtype=np.float64)[:N_OBS] / OBS_SCALE,
+            self._u_base / U_SCALE,
             s / self._s_scale,
-            s_dot / _S_DOT_SCALE,
-            (ctrl.theta_hat / self._theta_nom - 1.0) / _THETA_SCALE,
+            s_dot / S_DOT_SCALE,
+            (ctrl.theta_hat / self._theta_nom - 1.0) / THETA_SCALE,
             [np.sin(self._omega * t), np.cos(self._omega * t), t / (rt.n_steps * rt.Ts)],
         ])  # fmt: skip
         full = np.clip(feat, -OBS_CLIP, OBS_CLIP).astype(np.float32)
@@ -703,7 +702,7 @@ class ScaledObservation(gym.ObservationWrapper):
         omega = 2.0 * np.pi / rt.trajectory.period  # of the current episode's path (a context may switch at reset)
         o = np.nan_to_num(np.asarray(observation, dtype=np.float64)[:N_OBS], nan=0.0)
         feat = np.concatenate([
-            o / _OBS_SCALE,
+            o / OBS_SCALE,
             [np.sin(omega * t), np.cos(omega * t), t / (rt.n_steps * rt.Ts)],
         ])  # fmt: skip
         return np.clip(feat, -OBS_CLIP, OBS_CLIP).astype(np.float32)
