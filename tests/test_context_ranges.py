@@ -104,7 +104,8 @@ DEGENERATE = [
     ({"sensor_r.quantization": 1e-300}, "quantization", "0 or in [1e-09, 1]"),
     ({"disturbance_phi.f_d": 1e6}, "f_d", "[0, 1000]"),
     ({"alpha": 1e-300}, "alpha", "[0.001, 1000]"),
-    ({"dq0.phi": -1e300}, "dq0.phi", "[-100, 100]"),
+    ({"dq0.phi": -1e300}, "dq0.phi", "[-1, 1]"),
+    ({"dq0.r": 0.5}, "dq0.r", "[-0.25, 0.25]"),  # beyond the divergence limit: diverged at reset
 ]
 
 

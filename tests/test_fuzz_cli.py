@@ -8,7 +8,7 @@ outcome must be one of two:
 - parsing succeeds and every value lies in the option's documented range (its ``Range``,
   ``SizeType``, choices or non-empty-path type, as ``--help`` shows it).
 
-Any other exception fails. Parse only: no command runs.
+Any other exception fails. Parse only: no command runs (except ``evaluate`` with fuzzed context files, below).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import json
 import math
 from pathlib import Path
 
@@ -181,3 +182,153 @@ def test_every_output_path_refuses_the_empty_string():
         _, code, err = parse([command, *BASE_ARGV.get(command, []), f"{a.option_strings[0]}="])
         assert code == 2, (command, a.option_strings)
         assert "must not be empty" in err
+
+
+# ----------------------------------------------------------------------------------------------------------
+# every command that takes a context, given a context file with any feature at any value (issue 30)
+# ----------------------------------------------------------------------------------------------------------
+
+#: The commands with a ``--context FILE.json`` option (the test below checks that this is all of them).
+CONTEXT_COMMANDS = ("atlas", "evaluate", "leaderboard", "reproduce", "sweep", "train")
+
+#: Feature values from -1e300 to 1e300: 0, tiny, huge, the edges of the ranges, NaN and inf (JSON NaN,
+#: Infinity), integers of hundreds of digits, and what is not a number at all.
+EXTREMES = [0.0, -0.0, 1.0, -1.0, 0.5, 2.0, 5e-324, -5e-324, 1e-300, 1e-9, 1e-3, 100.0, 1e3, 1e4, 1e5, 1e12, 1e154,
+            -1e154, 1e300, -1e300, math.nan, math.inf, -math.inf, 10**400, -(10**400), 3, -2, True, None, "1",
+            [1.0]]  # fmt: skip
+FEATURE_VALUES = st.one_of(st.sampled_from(EXTREMES), st.floats(-1e300, 1e300), st.floats(-3.0, 3.0),
+                           st.integers(-(10**6), 10**6))  # fmt: skip
+
+
+def _context_names() -> dict[str, list[str]]:
+    from sosmc_gym.sim.context import PATH_KINDS, feature_names
+
+    return {kind: [n for n in feature_names(kind) if n != "path.kind"] for kind in PATH_KINDS}
+
+
+CONTEXT_NAMES = _context_names()
+
+
+@st.composite
+def context_documents(draw: st.DrawFn) -> tuple[str, dict]:
+    """A context file's JSON: the defaults of a path kind with one to three features at any value."""
+    from sosmc_gym.sim.context import Context
+
+    kind = draw(st.sampled_from(sorted(CONTEXT_NAMES)))
+    doc = Context().replace(**{"path.kind": kind}).to_dict()
+    for name in draw(st.lists(st.sampled_from(CONTEXT_NAMES[kind]), min_size=1, max_size=3, unique=True)):
+        doc[name] = draw(FEATURE_VALUES)
+    return json.dumps(doc), doc
+
+
+def test_the_context_commands_are_all_the_commands_with_a_context_option():
+    have = {name for name, sub in SUBPARSERS.items() for a in sub._actions if "--context" in a.option_strings}
+    assert have == set(CONTEXT_COMMANDS)
+
+
+def _read_in_command(command: str, path: Path) -> tuple[bool, str]:
+    """How ``command --context path`` reads the file: (accepted, the one error line or "")."""
+    if command == "leaderboard":  # the file is read in run(): context_scenarios, before anything else
+        from sosmc_gym.commands.leaderboard import context_scenarios
+
+        try:
+            context_scenarios([path])
+        except ValueError as exc:
+            return False, f"sosmc-gym leaderboard: error: {exc}\n"
+        return True, ""
+    args, code, err = parse([command, *BASE_ARGV.get(command, []), "--context", str(path)])
+    if args is None:
+        assert code == 2, (command, code, err)
+        return False, err
+    assert args.context is not None
+    return True, err
+
+
+@settings(max_examples=60, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])  # fmt: skip
+@given(case=context_documents())
+def test_every_context_command_takes_any_context_file_or_refuses_it_in_one_line(tmp_path_factory, case):
+    from sosmc_gym.errors import SosmcError
+    from sosmc_gym.sim.context import read_context_file
+
+    text, _ = case
+    path = tmp_path_factory.mktemp("ctx") / "task.json"
+    path.write_text(text, encoding="utf-8")
+    message = ""
+    try:
+        read_context_file(path)
+    except SosmcError as exc:
+        message = str(exc)
+    valid = not message
+    assert "\n" not in message, message
+    for command in CONTEXT_COMMANDS:
+        accepted, err = _read_in_command(command, path)
+        assert accepted == valid, (command, text, err)
+        if not accepted:
+            assert err.endswith("\n"), (command, err)
+            assert err.count("\n") == 1, (command, err)  # one line, no traceback
+            assert "task.json" in err, (command, err)
+
+
+@settings(max_examples=12, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])  # fmt: skip
+@given(case=context_documents())
+def test_evaluate_runs_any_valid_context_file_or_exits_2_in_one_line(tmp_path_factory, case):
+    """The whole command, in-process: exit 0 (the episode ran, diverged or not) or 2 with one line."""
+    from sosmc_gym.cli import main
+    from sosmc_gym.sim.context import Context
+
+    text, doc = case
+    try:
+        steps = Context.from_dict(doc).n_steps
+    except (ValueError, TypeError):
+        steps = 0
+    if steps > 4000:  # a valid but long episode: the read is what is fuzzed, not the simulator's speed
+        return
+    path = tmp_path_factory.mktemp("ctx") / "task.json"
+    path.write_text(text, encoding="utf-8")
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["evaluate", "--context", str(path), "--controller", "sosmc", "--json"])
+    assert code in (0, 2), (code, text, err.getvalue())
+    if code == 2:
+        assert err.getvalue().count("\n") == 1, err.getvalue()
+    else:
+        assert json.loads(out.getvalue())
+
+
+def _doc_with(features: dict) -> str:
+    from sosmc_gym.sim.context import Context
+
+    doc = Context().to_dict()
+    if features.get("path.kind") == "lissajous":
+        doc = Context().replace(**{"path.kind": "lissajous"}).to_dict()
+    doc.update(features)
+    return json.dumps(doc)
+
+
+#: The files of issue 30 that gave a traceback (overflow), or a degenerate task that was ranked.
+ISSUE_FILES = {
+    "x_c_1e154": _doc_with({"path.x_c": 1e154}),
+    "w_x_1e154": _doc_with({"path.kind": "lissajous", "path.w_x": 1e154}),
+    "a_x_1e200": _doc_with({"path.kind": "lissajous", "path.a_x": 1e200}),
+    "phase_1e300": _doc_with({"path.phase": 1e300}),
+    "u_max_1e300": _doc_with({"u_max.phi": 1e300}),
+    "half_revolution": _doc_with({"n_revolutions": 0.5}),
+    "two_samples": _doc_with({"Ts": 1.0}),
+    "point": _doc_with({"path.radius": 1e-300}),
+    "int_5000_digits": _doc_with({"theta1": 1.5}).replace('"theta1": 1.5', '"theta1": ' + "9" * 5000),
+    "nested": "[" * 100_000 + "]" * 100_000,
+    "version_true": _doc_with({"context_version": True}),
+}
+
+
+@pytest.mark.parametrize("command", CONTEXT_COMMANDS)
+@pytest.mark.parametrize("name", list(ISSUE_FILES))
+def test_the_issue_context_files_are_refused_in_one_line(tmp_path, command, name):
+    path = tmp_path / "task.json"
+    path.write_text(ISSUE_FILES[name], encoding="utf-8")
+    accepted, err = _read_in_command(command, path)
+    assert not accepted
+    assert err.count("\n") == 1, err
+    assert "task.json" in err

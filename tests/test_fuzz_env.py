@@ -347,3 +347,83 @@ def test_constructors_reject_bad_keywords_cleanly(batched: bool, data: Any) -> N
         assert ok, out
         _assert_valid_obs(out[0], env.observation_space)
         assert not np.any(np.isnan(out[1]))
+
+
+# -- every context feature at any value (issue 30) ------------------------------------------------------
+#: From -1e300 to 1e300: 0, tiny, huge, around the ranges' edges, NaN, inf, integers too long for a float.
+FEATURE_EXTREMES = [0.0, -0.0, 5e-324, -5e-324, 1e-300, -1e-300, 1e-9, 1e-6, 1e-3, 0.5, -0.5, 1.0, -1.0, 2.0, 100.0,
+                    -100.0, 1e3, 1e4, -1e4, 1e6, 1e12, 1e13, 1e154, -1e154, 1e300, -1e300, math.nan, math.inf,
+                    -math.inf, 3, -2, 10**400]  # fmt: skip
+
+
+def _all_feature_names() -> list[tuple[str, str]]:
+    from sosmc_gym.sim.context import DERIVED_FEATURES, PATH_KINDS, feature_names
+
+    # every feature on the circle; the other kinds' own path features on their kind (the rest is shared)
+    names = [(kind, n) for kind in PATH_KINDS for n in feature_names(kind)
+             if n != "path.kind" and (kind == "circle" or n.startswith("path."))]  # fmt: skip
+    return names + [("circle", n) for n in DERIVED_FEATURES] + [("circle", "motor.tau_e"), ("circle", "friction.F_v")]
+
+
+ALL_FEATURES = _all_feature_names()
+
+
+def _context_or_error(kind: str, features: dict[str, Any]) -> Any:
+    """The context, or None after checking the refusal is one documented line raised by a check."""
+    from sosmc_gym.sim.context import Context
+
+    ok, out = _call(Context().replace, **{"path.kind": kind, **features})
+    if not ok:
+        assert "\n" not in str(out), str(out)
+        return None
+    return out
+
+
+def _simulate(ctx: Any, steps: int = 5) -> None:
+    """A few steps of the scalar env on ``ctx``: finite observations in the space, rewards that are not NaN."""
+    env = sg.RTRobotEnv(context=ctx)
+    obs, _ = env.reset(seed=0)
+    _assert_valid_obs(obs, env.observation_space)
+    for _ in range(min(steps, ctx.n_steps)):
+        obs, reward, terminated, truncated, _ = env.step(np.array([0.5, -0.5]))
+        _assert_valid_obs(obs, env.observation_space)
+        assert not math.isnan(reward)
+        if terminated or truncated:
+            break
+
+
+def test_every_context_feature_at_every_extreme_validates_or_is_refused_in_one_line() -> None:
+    """Each feature of every path kind (and the derived and both-joint names) at each extreme, alone."""
+    accepted = 0
+    for kind, name in ALL_FEATURES:
+        for value in FEATURE_EXTREMES:
+            ctx = _context_or_error(kind, {name: value})
+            if ctx is None:
+                continue
+            accepted += 1
+            assert ctx.n_steps <= 10**6
+            if abs(value) >= 1e13 and name not in ("n_revolutions",):  # beyond every range but the episode's
+                pytest.fail(f"{name}={value!r} was accepted")
+            if ctx.n_steps <= 2000:
+                _simulate(ctx)
+    assert accepted > 200  # the in-range values are accepted (the test is not vacuous)
+
+
+@FUZZ
+@given(
+    kind=st.sampled_from(["circle", "figure_eight", "lissajous"]),
+    data=st.data(),
+)
+def test_random_contexts_validate_and_simulate_or_are_refused_cleanly(kind: str, data: Any) -> None:
+    """Up to three features at once, each anywhere from -1e300 to 1e300 (or NaN, inf, ...)."""
+    names = [n for k, n in ALL_FEATURES if k in ("circle", kind) and (k == kind or not n.startswith("path."))]
+    chosen = data.draw(st.lists(st.sampled_from(names), min_size=1, max_size=3, unique=True))
+    value = st.one_of(st.sampled_from(FEATURE_EXTREMES), st.floats(-1e300, 1e300), st.floats(-3.0, 3.0),
+                      st.floats(allow_nan=True, allow_infinity=True))  # fmt: skip
+    features = {n: data.draw(value) for n in chosen}
+    clash = [n for n in chosen if n.startswith(("motor.", "friction."))]
+    if clash:  # a both-joint name with one of its joints is a documented conflict: keep the draw simple
+        features = {n: v for n, v in features.items() if n in clash or not n.startswith(("motor_", "friction_"))}
+    ctx = _context_or_error(kind, features)
+    if ctx is not None and ctx.n_steps <= 2000:
+        _simulate(ctx, steps=20)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import hashlib
 import json
 import math
@@ -39,6 +40,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from ..errors import SosmcError, check_real
+from .metrics import MAX_ERR_PHI, MAX_ERR_R
 from .params import (
     DEFAULT_U_MAX,
     DEFAULT_V_S,
@@ -157,7 +159,10 @@ BOUNDS: dict[str, Bound] = {
     "sensor.noise_q": _bound("nonneg", 0.0, 1.0), "sensor.noise_q_dot": _bound("nonneg", 0.0, 100.0),
     "sensor.quantization": _bound("nonneg", 1e-9, 1.0, zero=True),
     "u_max": _bound("pos", 1e-3, 1e12), "Ts": _bound("pos", 0.0, 1.0),
-    "dq0": _bound("real", -100.0, 100.0), "q_dot0": _bound("real", -100.0, 100.0),
+    # an initial offset beyond the divergence limits of the metric (|r_d - r| > 0.25 m, |phi_d - phi| > 1 rad)
+    # is an episode that ends, diverged, at its first sample
+    "dq0.r": _bound("real", -MAX_ERR_R, MAX_ERR_R), "dq0.phi": _bound("real", -MAX_ERR_PHI, MAX_ERR_PHI),
+    "q_dot0": _bound("real", -100.0, 100.0),
     "theta_hat0": _bound("real", -1e5, 1e5), "alpha": _bound("pos", 1e-3, 1e3),
     "path.x_c": _bound("real", -100.0, 100.0), "path.y_c": _bound("real", -100.0, 100.0),
     "path.radius": _bound("pos", 1e-3, 100.0), "path.width": _bound("pos", 1e-3, 100.0),
@@ -373,12 +378,21 @@ def _lissajous_r_range(path: Lissajous, duration: float) -> tuple[float, float]:
     ``v_max dt / 2`` from the nearer sample (``|r_dot| <= |p_dot| <= v_max``), so the bound is rigorous.
     """
     n = 2**16 if duration > 0 else 0
+    (lo, hi), _ = _lissajous_sampled(path, duration)
+    v_max = math.hypot(path.a_x * path.w_x, path.a_y * path.w_y)
+    margin = v_max * (duration / n) / 2.0 if n else 0.0
+    return lo - margin, hi + margin
+
+
+@functools.lru_cache(maxsize=256)
+def _lissajous_sampled(path: Lissajous, duration: float) -> tuple[tuple[float, float], float]:
+    """``((min r, max r), extent)`` of the path at 2**16 + 1 instants of ``[0, duration]`` (one pass for both
+    checks; cached: a context is validated again at each ``replace`` and by the environments)."""
+    n = 2**16 if duration > 0 else 0
     t = np.linspace(0.0, duration, n + 1)
     (x, y), _, _ = path.cartesian(t)
     r = np.hypot(x, y)
-    v_max = math.hypot(path.a_x * path.w_x, path.a_y * path.w_y)
-    margin = v_max * (duration / n) / 2.0 if n else 0.0
-    return float(np.min(r)) - margin, float(np.max(r)) + margin
+    return (float(np.min(r)), float(np.max(r))), float(max(np.ptp(x), np.ptp(y)))
 
 
 @dataclass(frozen=True)
@@ -481,9 +495,7 @@ class LissajousPath:
     def extent(self, duration: float) -> float:
         """The larger side of the path's bounding box over ``[0, duration]`` [m] (2**16 + 1 samples): 0 for a
         path that stands still (both amplitudes 0, or no frequency where the amplitude is not)."""
-        t = np.linspace(0.0, duration, 2**16 + 1)
-        (x, y), _, _ = self.trajectory().cartesian(t)
-        return float(max(np.ptp(x), np.ptp(y)))
+        return _lissajous_sampled(self.trajectory(), duration)[1]
 
     def r_range(self, duration: float) -> tuple[float, float]:
         """A guaranteed enclosure of ``r_d`` over ``[0, duration]`` [m] (dense sampling plus a speed bound)."""
@@ -639,9 +651,9 @@ _GROUPS: dict[str, type] = {
     "disturbance_r": Disturbance, "disturbance_phi": Disturbance, "sensor_r": Sensor, "sensor_phi": Sensor,
 }  # fmt: skip
 #: vector fields -> (component names, units, rule)
-_VECTORS: dict[str, tuple[tuple[str, ...], tuple[str, ...], Bound]] = {
+_VECTORS: dict[str, tuple[tuple[str, ...], tuple[str, ...], Bound | tuple[Bound, ...]]] = {
     "u_max": (JOINTS, ("N", "N m"), BOUNDS["u_max"]),
-    "dq0": (JOINTS, ("m", "rad"), BOUNDS["dq0"]),
+    "dq0": (JOINTS, ("m", "rad"), (BOUNDS["dq0.r"], BOUNDS["dq0.phi"])),
     "q_dot0": (JOINTS, ("m/s", "rad/s"), BOUNDS["q_dot0"]),
     "theta_hat0": (("theta1", "theta2", "theta3"), ("kg", "kg m", "kg m^2"), BOUNDS["theta_hat0"]),
 }
@@ -741,7 +753,9 @@ class Context:
                 raise SosmcError(
                     f"{name} must have {len(parts)} entries ({', '.join(parts)}), got {name}={_short(value)}"
                 )
-            vals = tuple(_check_float(f"{name}.{p}", v, u, rule) for p, v, u in zip(parts, value, units, strict=True))
+            rules = rule if isinstance(rule, tuple) and not isinstance(rule, Bound) else (rule,) * len(parts)
+            vals = tuple(_check_float(f"{name}.{p}", v, u, b)
+                         for p, v, u, b in zip(parts, value, units, rules, strict=True))  # fmt: skip
             object.__setattr__(self, name, vals)
         object.__setattr__(self, "delay", _check_int_feature("delay", self.delay, "measurement delay in samples"))
         self._check_sampling()
@@ -1414,14 +1428,15 @@ def bound_of(name: str) -> Bound | None:
     for g in JOINT_GROUPS:
         if head in (f"{g}_r", f"{g}_phi"):
             return BOUNDS.get(f"{g}.{tail}")
-    return BOUNDS.get(head if head in _VECTORS else name)
+    return BOUNDS.get(name, BOUNDS.get(head) if head in _VECTORS else None)
 
 
 #: What a feature's range does not say: the rules across features (``Context`` Notes).
 _VALID_NOTES = {
     "Ts": f", <= path.period / {MIN_SAMPLES_PER_REVOLUTION}",
     "n_revolutions": f", n_steps <= 10**6; >= {MIN_SCORED_REVOLUTIONS:g} to rank (every --context command)",
-    "dq0.r": f"; {R_MIN} < r(0) <= {R_MAX:g}",
+    "dq0.r": f" (the divergence limit); r(0) > {R_MIN}",
+    "dq0.phi": " (the divergence limit)",
     "path.period": f", >= {MIN_SAMPLES_PER_REVOLUTION} Ts",
     "path.period@figure_eight": f", >= {2 * MIN_SAMPLES_PER_REVOLUTION} Ts",
     "path.w_x": f", <= 2 pi / ({MIN_SAMPLES_PER_REVOLUTION} Ts) in size",
