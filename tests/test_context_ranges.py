@@ -310,3 +310,13 @@ def test_json_of_every_kind_round_trips_at_the_range_edges():
     for kind in ("circle", "figure_eight", "lissajous"):
         ctx = Context().replace(**{"path.kind": kind, "u_max.r": 1e12, "payload": 1e4, "theta3": 1e4})
         assert Context.from_json(json.loads(json.dumps(ctx.to_json()))) == ctx
+
+
+def test_a_path_that_overflows_is_refused_not_a_traceback():
+    with pytest.raises(SosmcError, match=r"w_x=1e\+160: the path's acceleration a_x w_x\^2 overflows"):
+        Lissajous(w_x=1e160)  # w**2 raised OverflowError in cartesian()
+    far = Lissajous(x_c=1e308, y_c=1e308)
+    with pytest.raises(SosmcError, match="not finite"):
+        far.reference_table(0.01, 10)  # was a table of inf and NaN
+    with pytest.raises(SosmcError, match="R_MAX"):
+        Context(path=CustomPath(far))  # and as a context's custom path, in one line

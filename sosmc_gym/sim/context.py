@@ -550,7 +550,8 @@ class CustomPath:
         sampled speed times half the sample spacing (an estimate: a custom path gives no speed bound)."""
         n = 2**16 if duration > 0 else 0
         t = np.linspace(0.0, duration, n + 1)
-        out = self.path.cartesian(t)
+        with np.errstate(all="ignore"):  # a path that overflows is refused below, not warned about
+            out = self.path.cartesian(t)
         name = type(self.path).__name__
         try:
             parts = [np.asarray(a, dtype=np.float64) for a in out]

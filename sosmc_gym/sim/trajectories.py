@@ -107,12 +107,18 @@ class CartesianPath(ABC):
             raise SosmcError(f"n_steps must be >= 0, got n_steps={n_steps}")
         check_episode_steps(n_steps, f"n_steps={n_steps}")
         t = np.arange(n_steps + 1) * Ts
-        q_d, q_dot_d, q_ddot_d = self.polar(t)
+        with np.errstate(over="ignore", invalid="ignore"):  # a path too large or too fast: refused below
+            q_d, q_dot_d, q_ddot_d = self.polar(t)
         # phi_d continuous: atan2 jumps by 2 pi where the path crosses the negative x axis (a path around the
         # rotation axis, or in the left half plane); the robot's phi does not, so the reference must not either.
         # np.unwrap adds only multiples of 2 pi, and nothing to a path that never crosses (bit for bit as before).
         q_d[1] = np.unwrap(q_d[1])
         table = np.ascontiguousarray(np.concatenate([q_d, q_dot_d, q_ddot_d]).T)
+        if not np.all(np.isfinite(table)):
+            raise SosmcError(
+                f"the reference of {type(self).__name__} is not finite at Ts={Ts!r} s over {n_steps} samples: "
+                "the path (its size or its speed) overflows double precision"
+            )
         r_min = float(np.min(table[:, 0]))
         if not r_min > 1e-3:
             raise SosmcError(
@@ -145,6 +151,13 @@ class Lissajous(CartesianPath):
             check_finite(name, getattr(self, name), "m or rad or rad/s")
         check_real("period", self.period, "s")
         check_positive("period", self.period, "s")
+        for a, w in (("a_x", "w_x"), ("a_y", "w_y")):  # the acceleration a w**2 (w**2 raises OverflowError)
+            amp, freq = float(getattr(self, a)), float(getattr(self, w))
+            if not (abs(freq) < 1e150 and math.isfinite(amp * freq * freq)):
+                raise SosmcError(
+                    f"{a}={getattr(self, a)!r}, {w}={getattr(self, w)!r}: the path's acceleration {a} {w}^2 "
+                    "overflows double precision (a path of this size or speed has no finite reference)"
+                )
 
     def cartesian(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=np.float64)
