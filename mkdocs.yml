@@ -86,6 +86,7 @@ nav:
   - The ILC yardstick: ilc.md
   - Ray and sweeps: ray.md
   - Rendering and plots: rendering.md
+  - From benchmark to experiment: experiments.md
   - Command line: cli.md
   - Reliability: reliability.md
   - Development: development.md

@@ -382,7 +382,8 @@ def _agent_episode(agent: Any, n_steps: int = N_REFERENCE_STEPS) -> dict[str, np
         start = False
         a = np.asarray(a, dtype=np.float64).reshape(-1)
         rows["measurement"].append(meas)
-        rows["obs"].append(np.asarray(obs, dtype=np.float64))
+        seen = obs if agent.obs_normalization is None else agent.obs_normalization(obs)  # what the network reads
+        rows["obs"].append(np.asarray(seen, dtype=np.float64))
         rows["a"].append(a)
         obs, _, terminated, truncated, _ = env.step(a)
         rows["action"].append(rec.last_action.copy())
@@ -504,8 +505,8 @@ def export_policy(source: str, out: str | Path, force: bool = False) -> Path:
         policy["episode"] = {"files": [EPISODE_MAT, EPISODE_CSV], "task": "nominal", "seed": 0,
                              "samples": len(ep["a"]), "columns": ep_names,
                              "what": "the torch policy on the nominal task: the measurement read at each sample, "
-                                     "the observation built from it, the network output a, the command u and "
-                                     "the env action"}  # fmt: skip
+                                     "the observation the network reads (normalized, if the agent has VecNormalize "
+                                     "statistics), the network output a, the command u and the env action"}  # fmt: skip
     if kind == "reference" or policy["kind"] == "residual":
         doc = controller_document(ctrl)
         files[CONTROLLER_JSON] = _json(doc)
