@@ -4,10 +4,28 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
+import traceback
 
 
 class SosmcError(ValueError):
     """Base class of sosmc-gym's input errors (a :class:`ValueError`)."""
+
+
+def exception_text(exc: BaseException) -> str:
+    """``Type: message`` of an exception on one line (every run of whitespace, newlines included, one space).
+
+    The one text of an exception in a result (a skipped policy's reason, a failed run's ``error``) and on the
+    command line's one line of stderr.
+    """
+    return " ".join(f"{type(exc).__name__}: {exc}".split())
+
+
+def error_text(exc: BaseException) -> str:
+    """``Type: message (file:line)``: :func:`exception_text` and where the exception was raised (the last
+    frame of its traceback, the file's base name; nothing when it has no traceback), on one line."""
+    last = traceback.extract_tb(exc.__traceback__)[-1:]
+    return exception_text(exc) + (f" ({os.path.basename(last[0].filename)}:{last[0].lineno})" if last else "")
 
 
 def check_positive(name: str, value: float, unit: str) -> None:

@@ -47,7 +47,7 @@ from ..argtypes import WORKERS, float_range, nonempty_path, nonempty_str
 from ..bench.backends import add_backend_arguments
 from ..bench.scenarios import SCENARIOS, Scenario, get_scenario, scenario_from_file
 from ..bench.suite2.sets import SETS, TRACKS
-from ..errors import SosmcError
+from ..errors import SosmcError, exception_text
 from ..tables import FULL_WIDTH, output_width
 
 #: Benchmark suites of ``--suite``.
@@ -243,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
                 except BaseException as exc:
                     if must_propagate(exc):
                         raise
-                    why = " ".join(f"{type(exc).__name__}: {exc}".split())
+                    why = exception_text(exc)
                     raise SosmcError(f"--policy {text!r} cannot be loaded: {why}") from exc
                 specs.append(spec)
             if args.no_agents:
@@ -383,7 +383,7 @@ def run_suite2_command(args: argparse.Namespace) -> int:
         except BaseException as exc:
             if must_propagate(exc):
                 raise
-            why = " ".join(f"{type(exc).__name__}: {exc}".split())
+            why = exception_text(exc)
             raise SosmcError(f"--policy {text!r} cannot be loaded: {why}") from exc
         specs.append(spec)
     if args.no_agents:

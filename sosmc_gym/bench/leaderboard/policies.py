@@ -77,7 +77,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ...errors import SosmcError
+from ...errors import SosmcError, exception_text
 from ..scenarios import Scenario
 
 #: The policy every score is relative to (its score is 1 by construction).
@@ -212,7 +212,7 @@ def tuned_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
         try:
             kw = chosen_kwargs(shipped_record(name))
         except (SosmcError, OSError) as exc:
-            skipped.append({"label": label, "reason": f"{type(exc).__name__}: {exc}"})
+            skipped.append({"label": label, "reason": exception_text(exc)})
             continue
         specs.append(PolicySpec(label, "reference", name, tuple(sorted(kw.items()))))
     return specs, skipped
@@ -285,7 +285,7 @@ def shipped_ilc_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
             raise SosmcError(f"{PRETRAINED_DIR / SHIPPED_ILC} not found (a source checkout ships it)")
         ILCPolicy.load(str(shipped_file(SHIPPED_ILC)))  # refused unless its SHA-256 matches the manifest
     except Exception as exc:  # any failure means: skip it and say why
-        return [], [{"label": "ILC (shipped)", "reason": f"{type(exc).__name__}: {exc}"}]
+        return [], [{"label": "ILC (shipped)", "reason": exception_text(exc)}]
     return [PolicySpec("ILC (shipped, nominal-trained, frozen)", "ilc_shipped", SHIPPED_ILC)], []
 
 
@@ -299,7 +299,7 @@ def ilc_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
         if not callable(getattr(ILCPolicy, "learn", None)):
             raise SosmcError("ILCPolicy has no learn() method")
     except Exception as exc:  # any failure means: skip it and say why
-        return [], [{"label": "ILC", "reason": f"could not build the ILC policy: {type(exc).__name__}: {exc}"}]
+        return [], [{"label": "ILC", "reason": f"could not build the ILC policy: {exception_text(exc)}"}]
     try:
         n_trials = inspect.signature(ILCPolicy.learn).parameters["n_trials"].default
     except (KeyError, TypeError, ValueError):
@@ -412,13 +412,13 @@ def shipped_agent_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
     try:
         from ...policies import agents
     except Exception as exc:  # import errors of optional deps: skip, say why
-        why = f"importing sosmc_gym.policies.agents failed: {type(exc).__name__}: {exc}"
+        why = f"importing sosmc_gym.policies.agents failed: {exception_text(exc)}"
         return [], [{"label": "RL agents", "reason": why}]
     try:
         paths = list(agents.list_shipped_agents())
         refused = [{"label": f"RL {name}", "reason": why} for name, why in agents.shipped_agent_problems()]
     except Exception as exc:
-        return [], [{"label": "RL agents", "reason": f"listing shipped agents failed: {type(exc).__name__}: {exc}"}]
+        return [], [{"label": "RL agents", "reason": f"listing shipped agents failed: {exception_text(exc)}"}]
     if not paths:
         return [], [{"label": "RL agents", "reason": "no shipped agents found (baselines/pretrained/*.zip listed "
                                                      "in MANIFEST.json)"}, *refused]
@@ -435,7 +435,7 @@ def shipped_agent_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
         try:
             agent = _cached_agent(p.stem)  # the bare name: only ever the shipped, hash-checked file
         except Exception as exc:
-            skipped.append({"label": f"RL {p.stem}", "reason": f"loading {p.name} failed: {type(exc).__name__}: {exc}"})
+            skipped.append({"label": f"RL {p.stem}", "reason": f"loading {p.name} failed: {exception_text(exc)}"})
             continue
         specs.append(PolicySpec(agent_label(p, agent), "agent", p.stem))
     return specs, skipped
@@ -508,7 +508,7 @@ def resolve_callable(target: str) -> Any:
 
         if must_propagate(exc):  # the run's Ctrl-C/SIGTERM or the build's timeout: not the module's error
             raise
-        why = " ".join(f"{type(exc).__name__}: {exc}".split())
+        why = exception_text(exc)
         raise SosmcError(f"importing module {module_name!r} of policy {target!r} failed: {why}") from exc
     for part in attr.split("."):
         try:

@@ -26,16 +26,14 @@ A real interruption of the run (Ctrl-C, ``SIGTERM`` under
 
 from __future__ import annotations
 
-import os
 import signal
 import time
-import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from typing import Any
 
-from ...errors import SosmcError
+from ...errors import SosmcError, error_text, exception_text
 from ...sim.context import Context
 from ..scenarios import DEFAULT_SEED, SCENARIOS, AnyScenario, RandomizedScenario, Scenario, expand
 from .policies import PolicySpec
@@ -112,14 +110,6 @@ def _failed_metrics(reason: str) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def _error_text(exc: BaseException) -> str:
-    """``Type: message (file:line)`` of an exception, on one line."""
-    msg = " ".join(f"{type(exc).__name__}: {exc}".split())
-    last = traceback.extract_tb(exc.__traceback__)[-1:]
-    where = f" ({os.path.basename(last[0].filename)}:{last[0].lineno})" if last else ""
-    return msg + where
-
-
 def failed_episode(task: Task, error: str, kind: str, wall_time: float = 0.0) -> Episode:
     """The record of an episode whose policy failed (counted as diverged), e.g. after a timeout."""
     spec, scenario, group, _ = task
@@ -193,14 +183,14 @@ def run_episode(
     except BaseException as exc:  # a policy that cannot be built is a result, not a crash
         if must_propagate(exc):
             raise
-        return failed_episode(task, _error_text(exc), "build", time.perf_counter() - t0)
+        return failed_episode(task, error_text(exc), "build", time.perf_counter() - t0)
     try:
         env = scenario.make_env()
         result = evaluate(policy, env, seed=scenario.seed)
     except BaseException as exc:  # a broken policy is a result, not a crash
         if must_propagate(exc):
             raise
-        return failed_episode(task, _error_text(exc), "episode", time.perf_counter() - t0)
+        return failed_episode(task, error_text(exc), "episode", time.perf_counter() - t0)
     series = None
     if keep_series:
         s = result.series
@@ -233,7 +223,7 @@ def _pool_failure(task: Task, exc: BaseException, timeout: float | None) -> Epis
         return failed_episode(task, f"timeout after {exc.timeout:g} s", "timeout", exc.timeout)
     if isinstance(exc, WorkerDied):
         return failed_episode(task, f"{exc} (e.g. os._exit or a crash in the policy)", "worker")
-    return failed_episode(task, " ".join(f"{type(exc).__name__}: {exc}".split())[:2000], "worker")
+    return failed_episode(task, exception_text(exc)[:2000], "worker")
 
 
 def evaluate_all(

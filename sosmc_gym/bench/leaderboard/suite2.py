@@ -23,7 +23,7 @@ from concurrent.futures import as_completed
 from dataclasses import dataclass
 from typing import Any
 
-from ...errors import SosmcError
+from ...errors import SosmcError, error_text, exception_text
 from ..suite2 import scoring
 from ..suite2.sets import SUITE2_VERSION, TEST_SETS, TRACK_DESCRIPTIONS, TRACKS, distributions, get_set, get_track
 from .policies import REFERENCE_LABEL, PolicySpec, reference_exposure, reference_kwargs, reference_specs
@@ -163,7 +163,7 @@ def run_task(spec: PolicySpec, set_name: str, first: int, contexts: list[Any], s
     except BaseException as exc:
         if must_propagate(exc):
             raise
-        results = batch.failed_results(len(contexts), batch.error_text(exc), stage)
+        results = batch.failed_results(len(contexts), error_text(exc), stage)
     return {"policy": spec.label, "set": set_name, "first": first, "results": results, "trials": trials,
             "wall_time": time.perf_counter() - t0}  # fmt: skip
 
@@ -258,7 +258,7 @@ def run_suite2(
         if isinstance(exc, backends.TaskTimeout):
             res = failed_results(n, f"timeout after {exc.timeout:g} s", "timeout")
         else:
-            why = " ".join(f"{type(exc).__name__}: {exc}".split())[:2000]
+            why = exception_text(exc)[:2000]
             res = failed_results(n, f"{why} (e.g. os._exit or a crash in the policy)", "worker")
         return {"policy": spec.label, "set": name, "first": first, "results": res, "trials": [], "wall_time": 0.0}
 

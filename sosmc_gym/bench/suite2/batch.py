@@ -31,13 +31,12 @@ from __future__ import annotations
 
 import math
 import time
-import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-from ...errors import SosmcError
+from ...errors import SosmcError, error_text
 from ...sim.context import Context
 from ...sim.metrics import effort_stats
 
@@ -76,15 +75,6 @@ def draw_result(
 def failed_results(n: int, error: str, kind: str) -> list[dict[str, Any]]:
     """``n`` results of a policy that raised (``kind``: ``"build"``, ``"episode"``, ``"timeout"``)."""
     return [draw_result(None, None, True, None, f"policy error: {error}", error, kind) for _ in range(n)]
-
-
-def error_text(exc: BaseException) -> str:
-    """``Type: message (file:line)`` on one line."""
-    import os
-
-    msg = " ".join(f"{type(exc).__name__}: {exc}".split())
-    last = traceback.extract_tb(exc.__traceback__)[-1:]
-    return msg + (f" ({os.path.basename(last[0].filename)}:{last[0].lineno})" if last else "")
 
 
 def _shared(contexts: Sequence[Context], attr: str) -> Any:
@@ -375,7 +365,6 @@ __all__ = [
     "RESULT_KEYS",
     "agent_vector_env",
     "draw_result",
-    "error_text",
     "failed_results",
     "rollout_vector",
     "run_agent_batch",

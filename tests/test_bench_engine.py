@@ -1,0 +1,69 @@
+"""The pieces both benchmark suites share (issue 29): one error text, one cost order, one set of writers."""
+
+from __future__ import annotations
+
+import os
+import textwrap
+from pathlib import Path
+
+import pytest
+
+import sosmc_gym
+from sosmc_gym.errors import error_text, exception_text
+
+PACKAGE = Path(sosmc_gym.__file__).parent
+
+#: The modules of the two suite stacks (and their command) that used to spell the error text themselves.
+SUITE_MODULES = ("bench/leaderboard", "bench/suite2", "commands/leaderboard.py")
+
+USER_MODULE = '''
+def broken(obs):
+    raise RuntimeError("two\\n  lines")
+'''
+
+
+@pytest.fixture
+def user_module(tmp_path, monkeypatch):
+    name = f"engine_user_policies_{os.getpid()}"
+    (tmp_path / f"{name}.py").write_text(textwrap.dedent(USER_MODULE))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return name
+
+
+def test_exception_text_is_one_line():
+    assert exception_text(ValueError("two\n  lines\tand  spaces ")) == "ValueError: two lines and spaces"
+    assert exception_text(KeyError("k")) == "KeyError: 'k'"
+
+
+def test_error_text_names_where_it_was_raised():
+    try:
+        raise RuntimeError("boom\nagain")
+    except RuntimeError as exc:
+        text, line = error_text(exc), exc.__traceback__.tb_lineno  # type: ignore[union-attr]
+    assert text == f"RuntimeError: boom again (test_bench_engine.py:{line})"
+    assert error_text(RuntimeError("no traceback")) == "RuntimeError: no traceback"
+
+
+def test_the_suites_spell_no_error_text_of_their_own():
+    """The idiom lives in sosmc_gym/errors.py only (it was written out 13 times in these modules)."""
+    idiom = "{type(exc).__name__}: {exc}"
+    files = [p for m in SUITE_MODULES for p in ([PACKAGE / m] if m.endswith(".py") else (PACKAGE / m).rglob("*.py"))]
+    assert files
+    assert [str(p.relative_to(PACKAGE)) for p in files if idiom in p.read_text(encoding="utf-8")] == []
+    assert idiom in (PACKAGE / "errors.py").read_text(encoding="utf-8")
+
+
+def test_both_suites_record_a_failure_with_the_same_text(user_module):
+    from sosmc_gym.bench.leaderboard import parse_user_policy
+    from sosmc_gym.bench.leaderboard.run import run_episode
+    from sosmc_gym.bench.leaderboard.suite2 import run_task
+    from sosmc_gym.bench.scenarios import get_scenario
+    from sosmc_gym.sim.context import Context
+
+    spec = parse_user_policy(f"{user_module}:broken")
+    ep = run_episode(spec, get_scenario("nominal"))
+    row = run_task(spec, "nominal", 0, [Context()], [0])["results"][0]
+    assert ep.error == row["error"]
+    assert ep.error.startswith("RuntimeError: two lines (")
+    assert ep.error.endswith(f"{user_module}.py:3)")
+    assert (ep.error_kind, row["error_kind"]) == ("episode", "episode")
