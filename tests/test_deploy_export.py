@@ -130,6 +130,30 @@ def test_manifest_lists_every_file_and_a_changed_file_is_refused(tmp_path):
         load(out)
     with pytest.raises(SosmcError, match="no export folder"):
         load(tmp_path / "missing")
+    # --force over a previous export: its files that this one does not write are gone (no stale network)
+    (out / "policy.onnx").write_bytes(b"a previous agent's network")
+    export_policy("pd", out, force=True)
+    assert not (out / "policy.onnx").exists()
+    assert set(json.loads((out / "MANIFEST.json").read_text())["files"]) == on_disk
+    assert load(out).law.law == "pd"
+
+
+def test_reference_policy_without_a_folder_acts_as_the_package_controller():
+    from sosmc_gym.controllers import AdaptiveSOSMC
+    from sosmc_gym.deploy import reference_policy
+    from sosmc_gym.envs.env import RTRobotEnv
+
+    policy = reference_policy("sosmc", gamma=50.0, alpha=1.5)
+    ctrl = AdaptiveSOSMC(gamma=50.0, alpha=1.5)
+    env = RTRobotEnv()
+    obs, _ = env.reset(seed=0)
+    policy.reset()
+    for _ in range(50):
+        a_pkg = ctrl.act(obs)
+        np.testing.assert_array_equal(policy.act(obs), a_pkg)
+        obs, *_ = env.step(a_pkg)
+    with pytest.raises(SosmcError, match="Unknown base controller"):
+        reference_policy("sosmcc")
 
 
 def _main(capsys, *args: str) -> tuple[int, str]:

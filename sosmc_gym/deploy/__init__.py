@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["load"]
+__all__ = ["load", "reference_policy"]
 
 
 def load(path: Any, **kwargs: Any) -> Any:
@@ -22,3 +22,15 @@ def load(path: Any, **kwargs: Any) -> Any:
     from .runtime import load as _load
 
     return _load(path, **kwargs)
+
+
+def reference_policy(name: str, **kwargs: Any) -> Any:
+    """A reference controller (``"sosmc"``, ``"sosmc_modified"``, ``"kelly"``, ``"pd"``; ``kwargs`` such as ``gamma``,
+    ``alpha`` or ``theta_hat0`` as :func:`sosmc_gym.envs.wrappers.make_base_controller` takes them) as the runtime's
+    :class:`~sosmc_gym.deploy.runtime.DeployedPolicy`, without an export folder: the same ``act``/``reset`` and the
+    numpy law an exported ``controller.json`` gives."""
+    from ..envs.wrappers import make_base_controller
+    from .export import controller_document
+    from .runtime import reference_policy as _reference_policy
+
+    return _reference_policy(controller_document(make_base_controller(name, **kwargs)), name=name)

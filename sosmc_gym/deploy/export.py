@@ -48,6 +48,8 @@ N_REFERENCE_STEPS = 400
 #: File names of an export folder.
 POLICY_JSON, CONTROLLER_JSON, ONNX_FILE, MANIFEST = "policy.json", "controller.json", "policy.onnx", "MANIFEST.json"
 REFERENCE_MAT, REFERENCE_CSV, EPISODE_MAT, EPISODE_CSV = "reference.mat", "reference.csv", "episode.mat", "episode.csv"
+#: Every file an export may write besides the manifest.
+EXPORT_FILES = (POLICY_JSON, CONTROLLER_JSON, ONNX_FILE, REFERENCE_MAT, REFERENCE_CSV, EPISODE_MAT, EPISODE_CSV)
 
 #: What installing the writer's dependencies takes (quoted in messages).
 DEPLOY_EXTRA = "pip install 'sosmc-gym[rl,deploy]'"
@@ -524,6 +526,8 @@ def export_policy(source: str, out: str | Path, force: bool = False) -> Path:
     manifest = {"format": FORMAT, "format_version": FORMAT_VERSION, "hash": "sha256",
                 "files": {n: {"sha256": _sha256(b), "size": len(b)} for n, b in sorted(files.items())}}  # fmt: skip
     with claim_dir(out_path, force=force) as claim:
+        for name in set(EXPORT_FILES) - set(files):  # a previous export's files this one does not write (--force)
+            (out_path / name).unlink(missing_ok=True)
         for name, data in files.items():
             claim.write(name, data)
         claim.write(MANIFEST, _json(manifest))

@@ -278,6 +278,17 @@ class DeployedPolicy:
         return f"DeployedPolicy({self.name!r}, kind={self.kind!r}, folder={str(self.folder)!r})"
 
 
+def reference_policy(controller: dict[str, Any], name: str = "reference") -> DeployedPolicy:
+    """A reference controller as a :class:`DeployedPolicy` without a folder: ``controller`` is a
+    ``controller.json`` document (:func:`sosmc_gym.deploy.export.controller_document` of a package controller)."""
+    try:
+        law = ReferenceLaw.from_dict(controller)
+    except (ValueError, TypeError) as exc:
+        raise SosmcError(f"controller {name!r}: {exc}") from exc
+    policy = {"format": FORMAT, "format_version": FORMAT_VERSION, "kind": "reference", "name": name}
+    return DeployedPolicy(Path(name), policy, law, None)
+
+
 def load(folder: str | Path, threads: int = 1) -> DeployedPolicy:
     """The policy of an export folder (written by ``sosmc-gym export``), checked against its manifest.
 
