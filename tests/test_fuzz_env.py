@@ -12,6 +12,11 @@ non-empty message, raised by sosmc_gym's own checks (never a numba TypingError, 
 OverflowError, MemoryError, or an error from deep inside numpy). After a rejected call the env is
 unchanged: its pickle is byte for byte the one taken before the call, and it keeps stepping exactly
 as its twin does. The runs are deterministic (``derandomize=True``) and take a few seconds.
+
+Contexts (issue 30): every feature of every path kind (and the derived and both-joint names), alone at each
+of the extremes from -1e300 to 1e300 (0, tiny, huge, NaN, inf, integers too long for a float) and up to three
+at once at random values, either validates (and the env then steps without a traceback: finite observations,
+no NaN reward) or is refused in one line by a check of sosmc_gym (SosmcError or TypeError).
 """
 
 from __future__ import annotations
