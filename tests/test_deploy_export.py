@@ -186,6 +186,7 @@ def test_cli_refuses_an_existing_folder_and_bad_input_in_one_line(tmp_path, caps
     (tmp_path / "file").write_text("x")
     _one_line_error(*_main(capsys, "export", "sosmc", "--out", str(tmp_path / "file")), "not a directory")
     _one_line_error(*_main(capsys, "export", "sosmc", "--out", ""))
+    _one_line_error(*_main(capsys, "export", "sosmc", "--env", "RTRobot-v0", "--out", str(tmp_path / "x")), "--env")
     r = subprocess.run([sys.executable, "-m", "sosmc_gym.cli", "export", "pd", "--out", str(tmp_path / "e")],
                        capture_output=True, text=True, timeout=600)  # fmt: skip
     _one_line_error(r.returncode, r.stderr, "--force")  # the console's exit status and stream

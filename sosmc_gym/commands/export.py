@@ -25,6 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", "-o", type=nonempty_path, required=True, metavar="DIR",
                    help="the export folder (policy.onnx, policy.json, controller.json, reference and episode "
                         "vectors .mat/.csv, MANIFEST.json); must be new or empty")  # fmt: skip
+    p.add_argument("--env", default=None, metavar="ID", type=nonempty_str,
+                   help="the registered id a model file without metadata was trained on (when its spaces fit "
+                        "several tasks)")  # fmt: skip
     p.add_argument("--force", action="store_true", help="overwrite the files of an existing export folder")
 
 
@@ -32,6 +35,6 @@ def run(args: argparse.Namespace) -> int:
     """Write the export folder and print one line naming it; returns 0."""
     from ..deploy.export import export_policy
 
-    out = export_policy(args.policy, args.out, force=args.force)
+    out = export_policy(args.policy, args.out, force=args.force, env_id=args.env)
     print(f"exported {args.policy} to {out}")
     return 0

@@ -404,7 +404,7 @@ def _json(doc: Any) -> bytes:
     return (json.dumps(doc, indent=2, allow_nan=False) + "\n").encode("utf-8")
 
 
-def resolve_source(source: str) -> tuple[str, Any]:
+def resolve_source(source: str, env_id: str | None = None) -> tuple[str, Any]:
     """``("reference", controller)`` for a reference controller's name (``sosmc``, ``sosmc_modified``, ``kelly``,
     ``pd``, at their defaults: gamma = 100, alpha = 1), else ``("agent", LoadedAgent)``: a shipped agent's name
     (checked against the shipped manifest), or a model file with its ``.json`` metadata beside it
@@ -415,6 +415,8 @@ def resolve_source(source: str) -> tuple[str, Any]:
     from ..envs.wrappers import BASE_CONTROLLERS, make_base_controller
     from ..policies import agents
 
+    if env_id is not None and (source in BASE_CONTROLLERS or agents.is_shipped_name(source)):
+        raise SosmcError(f"--env names the task of a model file without metadata, not of {source!r}")
     if source in BASE_CONTROLLERS:
         return "reference", make_base_controller(source, alpha=1.0)
     if agents.is_shipped_name(source):
@@ -427,11 +429,14 @@ def resolve_source(source: str) -> tuple[str, Any]:
     if not path.is_file():
         raise SosmcError(f"policy model file not found: {source}")
     if agents.metadata_path(path).exists():
-        return "agent", agents.load_agent(path)
-    return "agent", agents.load_sb3_artefact(path, announce=lambda m: print(m, file=sys.stderr))
+        agent = agents.load_agent(path)
+        if env_id is not None:
+            agents.infer_task(agent.model, path, env_id)
+        return "agent", agent
+    return "agent", agents.load_sb3_artefact(path, env_id, announce=lambda m: print(m, file=sys.stderr))
 
 
-def export_policy(source: str, out: str | Path, force: bool = False) -> Path:
+def export_policy(source: str, out: str | Path, force: bool = False, env_id: str | None = None) -> Path:
     """Write the export folder of ``source`` (see the module docstring) into ``out``; returns its path.
 
     Parameters
@@ -443,6 +448,8 @@ def export_policy(source: str, out: str | Path, force: bool = False) -> Path:
         The folder; claimed exclusively (an existing non-empty folder needs ``force``).
     force : bool
         Overwrite the files of a folder that holds a previous result.
+    env_id : str, optional
+        The registered id a model file without metadata was trained on, when its spaces fit several tasks.
 
     Raises
     ------
@@ -456,7 +463,7 @@ def export_policy(source: str, out: str | Path, force: bool = False) -> Path:
     if out_path.is_dir() and holds_anything(out_path) and not is_incomplete(out_path) and not force:
         raise SosmcError(f"the export folder {str(out_path)!r} exists and is not empty; choose another or pass "
                          "--force to overwrite it")  # fmt: skip
-    kind, obj = resolve_source(source)
+    kind, obj = resolve_source(source, env_id)
     files: dict[str, bytes] = {}
     policy: dict[str, Any] = {"format": FORMAT, "format_version": FORMAT_VERSION}
     try:
