@@ -389,6 +389,8 @@ def test_full_observation_with_memory_and_a_direct_sac(tmp_path):
     doc = json.loads((out / "policy.json").read_text())
     assert doc["observation"]["history"] == 2
     assert len(doc["observation"]["names"]) == 26 + 2 * 8
+    assert [f["name"] for f in doc["observation"]["features"]] == doc["observation"]["names"]
+    assert doc["observation"]["features"][26 + 8]["source"].startswith("u_base_F/50N, 2 sample(s) back")
     assert json.loads((out / "controller.json").read_text())["theta_hat0"] == pytest.approx([19.5, 6.5, 32.5 / 3])
     ep = _loadmat(out / "episode.mat")
     assert np.abs(ep["obs"][:, 23:26]).max() > 0.5  # the clock moves, and the memory fills

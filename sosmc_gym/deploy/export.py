@@ -222,10 +222,17 @@ def observation_contract(wrappers: dict[str, Any], obs_normalization: Any, n_obs
     if len(all_names) != n_obs:
         raise SosmcError(f"the model reads {n_obs} observations, its task's contract has {len(all_names)}")
     doc["names"] = all_names
-    doc["features"] = [{"name": all_names[i], "source": sources[j], "unit": units[j], "divisor": full_scale[j]}
-                       if kind != "raw" else {"name": all_names[i], "source": sources[j], "unit": units[j],
-                                              "divisor": 1.0}
-                       for i, j in enumerate(index)]  # fmt: skip
+    divisors = full_scale if kind != "raw" else [1.0] * len(full_scale)
+    features = [{"name": all_names[i], "source": sources[j], "unit": units[j], "divisor": divisors[j]}
+                for i, j in enumerate(index)]  # fmt: skip
+    n_base = len(features)
+    for j in range(int(doc.get("history", 0))):  # the memory: the sample j + 1 back, newest first
+        for q, h in enumerate([*doc["history_index"], None, None]):
+            name = all_names[n_base + j * len(doc["history_index"]) + j * 2 + q]
+            what = features[h]["name"] if h is not None else ("a_F", "a_T")[q - len(doc["history_index"])]
+            features.append({"name": name, "source": f"{what}, {j + 1} sample(s) back (0 before the episode had it)",
+                             "unit": "1", "divisor": 1.0})  # fmt: skip
+    doc["features"] = features
     doc["normalization"] = None if obs_normalization is None else {
         "mean": list(obs_normalization.mean), "var": list(obs_normalization.var),
         "epsilon": float(obs_normalization.epsilon), "clip": float(obs_normalization.clip_obs),
