@@ -67,3 +67,16 @@ def test_both_suites_record_a_failure_with_the_same_text(user_module):
     assert ep.error.startswith("RuntimeError: two lines (")
     assert ep.error.endswith(f"{user_module}.py:3)")
     assert (ep.error_kind, row["error_kind"]) == ("episode", "episode")
+
+
+def test_one_cost_order_for_every_kind():
+    from sosmc_gym.bench.leaderboard import run, suite2
+    from sosmc_gym.bench.leaderboard.policies import COST_RANK, KINDS, submission_order
+
+    assert set(COST_RANK) == set(KINDS)
+    # the re-learned ILC first, then the networks, a user's callable, the frozen ILC, the controllers; ties in order
+    kinds = ["reference", "ilc_shipped", "callable", "sb3", "agent", "ilc", "reference"]
+    assert submission_order(kinds) == [5, 3, 4, 2, 1, 0, 6]
+    assert submission_order([]) == []
+    # neither runner keeps an order of its own (they disagreed: ilc_shipped 2 in suite 1.0, 3 in suite 2.0)
+    assert not [m.__name__ for m in (run, suite2) for name in vars(m) if "COST" in name]

@@ -36,13 +36,10 @@ from typing import Any
 from ...errors import SosmcError, error_text, exception_text
 from ...sim.context import Context
 from ..scenarios import DEFAULT_SEED, SCENARIOS, AnyScenario, RandomizedScenario, Scenario, expand
-from .policies import PolicySpec
+from .policies import PolicySpec, submission_order
 
 #: Scenarios whose time series are kept (for the xy tracking plot).
 SERIES_SCENARIOS = ("nominal",)
-
-#: Submission order of the policy kinds in the pool (expensive first).
-_COST_RANK = {"ilc": 0, "agent": 1, "sb3": 1, "ilc_shipped": 2, "callable": 2, "reference": 3}
 
 #: Default number of worker processes (this machine has 2 cores).
 DEFAULT_JOBS = 2
@@ -300,7 +297,7 @@ def evaluate_all(
     with pool:
         # Longest first (learning and network policies), so that no worker is left with a
         # long job at the end; the results go back to plan order.
-        order = sorted(range(total), key=lambda i: _COST_RANK.get(tasks[i][0].kind, 2))
+        order = submission_order([task[0].kind for task in tasks])
         futures = {pool.submit(_run_task, tasks[i]): i for i in order}
         for n_done, fut in enumerate(as_completed(futures), start=1):
             i = futures[fut]

@@ -26,7 +26,14 @@ from typing import Any
 from ...errors import SosmcError, error_text, exception_text
 from ..suite2 import scoring
 from ..suite2.sets import SUITE2_VERSION, TEST_SETS, TRACK_DESCRIPTIONS, TRACKS, distributions, get_set, get_track
-from .policies import REFERENCE_LABEL, PolicySpec, reference_exposure, reference_kwargs, reference_specs
+from .policies import (
+    REFERENCE_LABEL,
+    PolicySpec,
+    reference_exposure,
+    reference_kwargs,
+    reference_specs,
+    submission_order,
+)
 
 #: Default wall-clock limit of one policy on one set (one draw for the re-learned ILC) [s].
 DEFAULT_SET_TIMEOUT = 600.0
@@ -40,9 +47,6 @@ ILC_SEED_OFFSET = 1000
 #: Metadata key of an agent's declared exposure: ``{"trained_on": [...], "selected_on": [...]}``, names of
 #: suite-2.0 distributions (``train``, ``validation``, ...) or free text for anything else (``"suite 1.0"``).
 EXPOSURE_KEY = "exposure"
-
-#: Submission order by kind (longest first).
-_COST = {"ilc": 0, "agent": 1, "sb3": 1, "callable": 2, "ilc_shipped": 3, "reference": 4}
 
 
 @dataclass
@@ -262,7 +266,7 @@ def run_suite2(
             res = failed_results(n, f"{why} (e.g. os._exit or a crash in the policy)", "worker")
         return {"policy": spec.label, "set": name, "first": first, "results": res, "trials": [], "wall_time": 0.0}
 
-    order = sorted(range(total), key=lambda i: (_COST.get(tasks[i][0].kind, 2), i))
+    order = submission_order([task[0].kind for task in tasks])
     serial = backend == "local" and address is None and jobs == 1
     pool: backends.Backend = (
         backends.LocalBackend(1, timeout) if serial
