@@ -1023,6 +1023,10 @@ def main(argv: list[str] | None = None) -> int:
         return run(args, argv)
     except SosmcError as exc:
         p.error(str(exc))
+    except OSError as exc:  # a full disk, a folder that cannot be written: one line, as sosmc-gym train says it
+        where = f" {exc.filename!r}" if exc.filename else ""
+        print(f"{p.prog}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

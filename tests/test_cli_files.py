@@ -141,20 +141,24 @@ def write(self, data):
 
 
 record_writer.RecordWriter.write = write
-from sosmc_gym.cli import main
+{entry}
 
-sys.exit(main(["train", *{argv!r}, "--timesteps", "256", "--out", "run"]))
+sys.exit(main([{command}*{argv!r}, "--timesteps", "256", "--out", "run"]))
 """
+CLI_TRAIN = ("from sosmc_gym.cli import main", '"train", ', "sosmc-gym train")
+MODULE_TRAIN = ("from sosmc_gym.baselines.train import main", "", "python -m sosmc_gym.baselines.train")
 
 
-@pytest.mark.parametrize("k", [0, 4])  # the disk full from the start, or filled during the training
-def test_train_on_a_full_disk_ends_with_the_one_line_error(tmp_path, k):
+@pytest.mark.parametrize(("k", "how"), [(0, CLI_TRAIN), (4, CLI_TRAIN), (0, MODULE_TRAIN)],
+                         ids=["full-at-start", "filled-midway", "module-entry"])  # fmt: skip
+def test_train_on_a_full_disk_ends_with_the_one_line_error(tmp_path, k, how):
     pytest.importorskip("stable_baselines3")
-    res = _run_python(ENOSPC_TRAIN.format(k=k, argv=TINY_PPO), tmp_path)
+    entry, command, prog = how
+    res = _run_python(ENOSPC_TRAIN.format(k=k, argv=TINY_PPO, entry=entry, command=command), tmp_path)
     assert res.returncode == 2, res.stderr
     assert "Traceback" not in res.stderr
     assert "Exception in thread" not in res.stderr
-    assert res.stderr.strip().splitlines() == ["sosmc-gym train: error: No space left on device"]
+    assert res.stderr.strip().splitlines() == [f"{prog}: error: No space left on device"]
 
 
 def test_only_the_tensorboard_threads_oserror_is_kept_off_stderr(monkeypatch):
