@@ -143,6 +143,14 @@ def test_zoh_holds_the_last_command_and_counts():
     np.testing.assert_array_equal(y1, np.concatenate([ser["q"][1], ser["q_dot"][1]]))  # the ideal sensor: the state
 
 
+def test_rt_priority_is_range_checked():
+    from sosmc_gym.deploy.plant_server import set_rt_priority
+
+    for bad in (0, 100, 1.5, True):
+        with pytest.raises(SosmcError, match=r"integer in 1 \.\. 99"):
+            set_rt_priority(bad)
+
+
 def test_plant_core_ends_at_its_horizon():
     core = PlantCore(Context())
     core.start(3)
@@ -165,6 +173,19 @@ def test_the_loop_without_a_clock_is_the_offline_episode(tmp_path):
     assert len(cols["k"]) == 401
     assert summary["status"] == "completed"
     np.testing.assert_allclose(cols["u_r"][:400], ref.series["u"][:, 0], rtol=1e-12, atol=1e-12)
+
+
+def test_a_shipped_agent_in_the_loop_is_its_offline_episode(tmp_path):
+    """A residual agent runs through its training wrappers on the runner's observations: evaluate()'s episode."""
+    pytest.importorskip("stable_baselines3")
+    from sosmc_gym.policies.agents import load_agent
+
+    name = "ppo_residual_sosmc_suite2_turning_wide"
+    rep = run_experiment(name, "sim", 4.0, tmp_path / "run", realtime=False)
+    ref = evaluate(load_agent(name), context=Context())
+    assert rep.status == "completed", rep.error
+    assert rep.rms_r == pytest.approx(ref.rms_r, rel=1e-12)
+    assert rep.rms_phi == pytest.approx(ref.rms_phi, rel=1e-12)
 
 
 # -- the plant server on a socket (in a thread; the runner's link in this process) ----

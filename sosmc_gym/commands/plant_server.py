@@ -43,6 +43,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sessions", type=int_range(1, 10**9), default=None, metavar="N",
                    help="stop after N sessions (default: no limit)")
     p.add_argument("--rigid", action="store_true", help="simulate without motor dynamics (f = u)")
+    p.add_argument("--rt-priority", type=int_range(1, 99), default=None, metavar="N",
+                   help="run under the real-time scheduler, SCHED_FIFO priority N (Linux; root or CAP_SYS_NICE): "
+                        "other processes then do not delay the samples (default: the normal scheduler)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,6 +57,10 @@ def run(args: argparse.Namespace) -> int:
     def on_signal(signum: int, frame: Any) -> None:
         stop.append(signum)
 
+    if args.rt_priority is not None:
+        from ..deploy.plant_server import set_rt_priority
+
+        print(f"plant-server: {set_rt_priority(args.rt_priority)}", file=sys.stderr, flush=True)
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         with PlantServer(args.context, host=args.host, port=args.port, idle_timeout=args.idle_timeout,

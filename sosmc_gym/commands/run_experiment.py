@@ -14,7 +14,7 @@ import signal
 import sys
 from typing import Any
 
-from ..argtypes import checked, float_range, nonempty_path, nonempty_str
+from ..argtypes import checked, float_range, int_range, nonempty_path, nonempty_str
 
 EXAMPLES = """\
 examples:
@@ -53,6 +53,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "same one")  # fmt: skip
     p.add_argument("--timeout", type=float_range(0.0, 3600.0, lo_open=True), default=2.0, metavar="S",
                    help="a udp plant that sends no measurement for S seconds is silent: the run ends [s]")
+    p.add_argument("--rt-priority", type=int_range(1, 99), default=None, metavar="N",
+                   help="run under the real-time scheduler, SCHED_FIFO priority N (Linux; root or CAP_SYS_NICE): "
+                        "other processes then do not delay the loop (default: the normal scheduler)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     old = signal.signal(signal.SIGTERM, on_term)
     try:
         report = run_experiment(args.policy, args.plant, args.duration, args.out, context=args.context,
-                                timeout=args.timeout, force=args.force,
+                                timeout=args.timeout, force=args.force, rt_priority=args.rt_priority,
                                 announce=lambda m: print(f"run-experiment: {m}", file=sys.stderr, flush=True))
     finally:
         signal.signal(signal.SIGTERM, old)

@@ -38,6 +38,56 @@ SPIN = 2e-4
 OVERRUN = 1e-3
 
 
+#: Largest ``--rt-priority`` (Linux SCHED_FIFO priorities are 1 .. 99).
+MAX_RT_PRIORITY = 99
+
+
+def set_rt_priority(priority: int) -> str:
+    """Run this process under the real-time scheduler (Linux ``SCHED_FIFO`` at ``priority``), as a rig's control
+    loop does, so that other processes do not delay its samples; returns what was set.
+
+    It needs root or ``CAP_SYS_NICE``. The loops here sleep between samples (a busy wait of :data:`SPIN` at most),
+    so they leave the CPU to other processes.
+
+    Raises
+    ------
+    SosmcError
+        Not Linux, a priority outside 1 .. 99, or not permitted.
+    """
+    import os
+
+    if isinstance(priority, bool) or not isinstance(priority, int) or not 1 <= priority <= MAX_RT_PRIORITY:
+        raise SosmcError(f"the real-time priority must be an integer in 1 .. {MAX_RT_PRIORITY}, got {priority!r}")
+    if not hasattr(os, "sched_setscheduler"):
+        raise SosmcError("a real-time priority needs Linux (os.sched_setscheduler)")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError:
+        raise SosmcError(f"SCHED_FIFO priority {priority} is not permitted (it needs root or CAP_SYS_NICE); run "
+                         "without --rt-priority") from None  # fmt: skip
+    except OSError as exc:
+        raise SosmcError(f"cannot set SCHED_FIFO priority {priority}: {exc.strerror or exc}") from None
+    return f"SCHED_FIFO priority {priority}"
+
+
+@contextlib.contextmanager
+def realtime_scheduling(priority: int | None) -> Any:
+    """:func:`set_rt_priority` for the ``with`` block (nothing if ``priority`` is None); the scheduler before it
+    afterwards."""
+    if priority is None:
+        yield ""
+        return
+    import os
+
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    text = set_rt_priority(priority)
+    try:
+        yield text
+    finally:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, policy, param)
+
+
 def with_horizon(context: Context, n_steps: int) -> Context:
     """``context`` with an episode of ``n_steps`` samples (its ``n_revolutions`` changed; everything else kept).
 
@@ -376,4 +426,5 @@ class PlantServer:
         return "diverged" if core.diverged else "horizon"
 
 
-__all__ = ["IDLE_TIMEOUT", "OVERRUN", "SPIN", "Counters", "PlantCore", "PlantServer", "ideal_sensor", "with_horizon"]
+__all__ = ["IDLE_TIMEOUT", "MAX_RT_PRIORITY", "OVERRUN", "SPIN", "Counters", "PlantCore", "PlantServer", "ideal_sensor",
+           "realtime_scheduling", "set_rt_priority", "with_horizon"]

@@ -72,7 +72,7 @@ FIELDS: tuple[tuple[str, str, str, str], ...] = (
     ("u", "2 x float64", "N, N m", "COMMAND: force, torque; MEASURE: the command applied over the step before"),
     ("y", "4 x float64", "m, rad, m/s, rad/s", "MEASURE: measured r, phi, r_dot, phi_dot"),
     ("Ts", "float64", "s", "sample time (HELLO: the runner's; MEASURE: the plant's)"),
-    ("context_id", "uint64", "-", "first 8 bytes of the task's SHA-256 (0: unknown, not checked)"),
+    ("context_id", "uint64", "-", "the task without its horizon: 8 bytes of its SHA-256 (0: unknown, not checked)"),
 )
 
 

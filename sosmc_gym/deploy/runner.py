@@ -39,7 +39,7 @@ import numpy as np
 from ..errors import SosmcError
 from ..sim.context import Context
 from . import protocol as P
-from .plant_server import SPIN, PlantCore, with_horizon
+from .plant_server import SPIN, PlantCore, realtime_scheduling, with_horizon
 
 #: Default time the runner waits for a measurement before it calls the plant silent [s].
 TIMEOUT = 2.0
@@ -703,6 +703,7 @@ def run_experiment(
     timeout: float = TIMEOUT,
     force: bool = False,
     realtime: bool = True,
+    rt_priority: int | None = None,
     announce: Callable[[str], None] | None = None,
 ) -> Report:
     """Run ``policy`` against ``plant`` for ``duration`` seconds and write the log into ``out``.
@@ -725,6 +726,9 @@ def run_experiment(
         Time without a measurement after which a udp plant is silent [s].
     realtime : bool
         ``False`` (sim only): no clock, every command on time (a deterministic check of the loop).
+    rt_priority : int, optional
+        Run the loop (not the loading, the warm-up or the writing) under ``SCHED_FIFO`` at this priority
+        (:func:`~sosmc_gym.deploy.plant_server.set_rt_priority`; root or ``CAP_SYS_NICE``).
     announce : callable, optional
         Receives progress lines.
 
@@ -767,7 +771,8 @@ def run_experiment(
             link = UdpLink(address, run_ctx, n_steps, log, timeout=timeout)
         say(f"running {pol.label} on {plant} for {n_steps} steps ({n_steps * ctx.Ts:g} s)")
         try:
-            pol.drive(link, run_ctx, n_steps)
+            with realtime_scheduling(rt_priority if realtime else None):
+                pol.drive(link, run_ctx, n_steps)
             if log.diverged:
                 status = "diverged"
         except PlantStopped:
