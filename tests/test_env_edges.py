@@ -160,6 +160,9 @@ def test_cache_dir_is_where_numba_caches_the_kernels(where, tmp_path, monkeypatc
     from sosmc_gym.controllers.adaptation import clipped_theta_hat_dot_into
     from sosmc_gym.sim.kernel import step_single
 
+    # as this process runs: the cache the imported kernels really use (whatever NUMBA_CACHE_DIR it was started with)
+    assert _jit.cache_dir() == step_single._cache.cache_path
+    assert _jit.kernel_cache_dirs()[1] == clipped_theta_hat_dot_into._cache.cache_path
     monkeypatch.setattr(numba.config, "CACHE_DIR", "")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "user-cache"))  # numba's user-wide folder, here
     if where == "NUMBA_CACHE_DIR":
@@ -175,8 +178,8 @@ def test_cache_dir_is_where_numba_caches_the_kernels(where, tmp_path, monkeypatc
     assert _jit.cache_dir() == want[0]
     assert _jit.compile_marker().startswith(want[0] + "/")
     if where == "in_tree":
-        assert want[0] == step_single._cache.cache_path  # the cache the imported kernel really uses
         assert want[0].endswith("/sosmc_gym/sim/__pycache__")
+        assert want[1].endswith("/sosmc_gym/controllers/__pycache__")
     elif where == "NUMBA_CACHE_DIR":
         assert all(w.startswith(str(tmp_path / "numba-cache") + "/") for w in want)
     else:
