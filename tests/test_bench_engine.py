@@ -80,3 +80,43 @@ def test_one_cost_order_for_every_kind():
     assert submission_order([]) == []
     # neither runner keeps an order of its own (they disagreed: ilc_shipped 2 in suite 1.0, 3 in suite 2.0)
     assert not [m.__name__ for m in (run, suite2) for name in vars(m) if "COST" in name]
+
+
+def test_one_writer_for_both_suites(tmp_path):
+    """Suite 2.0's files are written by the one writer (output.write_results) with the suite's format."""
+    import json
+
+    from sosmc_gym.bench.leaderboard import output, output2
+    from sosmc_gym.bench.leaderboard.suite2 import run_suite2
+
+    assert not hasattr(output2, "write_results2")
+    lb = run_suite2([], sets=["nominal"], jobs=1, skipped=[{"label": "x", "reason": "test"}])
+    plots = ["profile_nominal.png"]
+    paths = output.write_results(tmp_path, lb.report, plots, output2.SUITE2_FORMAT)
+    assert [p.name for p in paths] == list(output.RESULT_FILES)
+    assert json.loads((tmp_path / "leaderboard.json").read_text()) == lb.report
+    csv_text = (tmp_path / "leaderboard.csv").read_text()
+    assert csv_text == output2.render_csv2(lb.report)
+    assert csv_text.splitlines()[0] == ",".join(output2.CSV_COLUMNS2)
+    md = (tmp_path / "leaderboard.md").read_text()
+    assert md == output2.render_markdown2(lb.report, plots)
+    assert md.startswith("# sosmc-gym leaderboard\n\nSuite 2.0, sosmc-gym ")
+    assert md.endswith("\n## Skipped\n\n- x: test\n\n## Performance profiles (fraction of draws with rho <= tau)\n\n"
+                       "![profile_nominal](profile_nominal.png)\n")  # fmt: skip
+
+
+def test_suite1_files_by_the_same_writer(tmp_path):
+    from sosmc_gym.bench.leaderboard import output, run_leaderboard
+    from sosmc_gym.bench.leaderboard.policies import REFERENCE_LABEL, reference_specs
+    from sosmc_gym.bench.scenarios import get_scenario
+
+    specs = [s for s in reference_specs() if s.label == REFERENCE_LABEL]
+    lb = run_leaderboard(specs, [get_scenario("nominal")], jobs=1, skipped=[{"label": "x", "reason": "test"}])
+    output.write_results(tmp_path, lb.report, ["leaderboard_rms.png"])
+    assert output.SUITE1_FORMAT.files(lb.report, ["leaderboard_rms.png"]) == {
+        name: (tmp_path / name).read_text() for name in output.RESULT_FILES
+    }
+    md = (tmp_path / "leaderboard.md").read_text()
+    assert md.startswith("# sosmc-gym leaderboard\n\nSuite 1.0, sosmc-gym ")
+    assert md.endswith("\n## Skipped\n\n- x: test\n\n## Plots\n\n![leaderboard_rms](leaderboard_rms.png)\n")
+    assert (tmp_path / "leaderboard.csv").read_text().splitlines()[0] == ",".join(output.CSV_COLUMNS)

@@ -356,8 +356,8 @@ def run_suite2_command(args: argparse.Namespace) -> int:
     """The suite-2.0 leaderboard (see the module docstring); returns the exit status."""
     from ..bench.backends import call_with_timeout, must_propagate
     from ..bench.leaderboard import default_policies, parse_user_policy
-    from ..bench.leaderboard.output import check_out_dir, claim_out_dir
-    from ..bench.leaderboard.output2 import plot_profiles, track_tables, write_results2
+    from ..bench.leaderboard.output import check_out_dir, claim_out_dir, write_results
+    from ..bench.leaderboard.output2 import SUITE2_FORMAT, plot_profiles, track_tables
     from ..bench.leaderboard.policies import PolicySpec
     from ..bench.leaderboard.suite2 import ILC_TRIALS, run_suite2, select
     from ..sim.context import Context
@@ -416,7 +416,7 @@ def run_suite2_command(args: argparse.Namespace) -> int:
                 err.print("[yellow]no plots: matplotlib is not installed (pip install sosmc-gym[plots])")
             else:
                 plots = plot_profiles(lb.report, claim)
-        paths = write_results2(claim, lb.report, [p.name for p in plots])
+        paths = write_results(claim, lb.report, [p.name for p in plots], SUITE2_FORMAT)
     console = Console(width=output_width(full=FULL_TABLE_WIDTH))  # COLUMNS, the terminal's, or full
     for table in track_tables(lb.report):
         table.print(console)  # a grid if it fits, else one block per policy

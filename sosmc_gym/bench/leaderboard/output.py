@@ -15,7 +15,8 @@ import csv
 import io
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -305,20 +306,41 @@ def suite_contexts(report: dict[str, Any]) -> dict[str, dict[str, Any] | None]:
     return out
 
 
-def render_markdown(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
-    """leaderboard.md: the ranking, the nominal effort table, the suite, skips and provenance."""
+def markdown_head(report: dict[str, Any]) -> list[str]:
+    """The first lines of either suite's leaderboard.md: the title and the provenance line (suite, version, commit,
+    time, wall time, machine, workers). The suite is the report's ``suite_version`` (suite 2.0), else its
+    provenance's (suite 1.0)."""
     prov = report["provenance"]
     git = prov["git"]
     commit = "unknown" if git["commit"] is None else git["commit"][:12] + (" (dirty)" if git["dirty"] else "")
     m = prov["machine"]
+    return [
+        "# sosmc-gym leaderboard",
+        "",
+        f"Suite {report.get('suite_version', prov['suite_version'])}, sosmc-gym {prov['package_version']}, "
+        f"commit {commit}, {prov['created_utc']}, wall time {prov['wall_time_s']:.1f} s on {m['cpu_count']} x "
+        f"{m['cpu']} ({m['platform']}, Python {m['python']}, {prov['jobs']} worker(s)).",
+    ]
+
+
+def markdown_tail(report: dict[str, Any], plots: Sequence[str], plots_title: str) -> list[str]:
+    """The last sections of either suite's leaderboard.md: the skipped policies and the plots (under
+    ``plots_title``)."""
+    out: list[str] = []
+    if report["skipped"]:
+        out += ["", "## Skipped", ""] + [f"- {s['label']}: {s['reason']}" for s in report["skipped"]]
+    if plots:
+        out += ["", f"## {plots_title}", ""] + [f"![{Path(p).stem}]({Path(p).name})" for p in plots]
+    return out
+
+
+def render_markdown(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
+    """leaderboard.md: the ranking, the nominal effort table, the suite, skips and provenance."""
+    prov = report["provenance"]
     header, rows = table_rows(report)
     e_header, e_rows = effort_rows(report)
     out = [
-        "# sosmc-gym leaderboard",
-        "",
-        f"Suite {prov['suite_version']}, sosmc-gym {prov['package_version']}, commit {commit}, "
-        f"{prov['created_utc']}, wall time {prov['wall_time_s']:.1f} s on {m['cpu_count']} x {m['cpu']} "
-        f"({m['platform']}, Python {m['python']}, {prov['jobs']} worker(s)).",
+        *markdown_head(report),
         "",
         "Cells: RMS `hypot(rms_r, rms_phi)` over the last revolution in micrometres; `div@t` = diverged at "
         "time t; randomized: mean / worst over the draws. Score: geometric mean over scenarios of the RMS "
@@ -345,11 +367,23 @@ def render_markdown(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
     if failures:
         out += ["", "## Policy errors (counted as diverged)", ""]
         out += [f"- {label} on {', '.join(runs)}: {err}" for label, err, runs in failures]
-    if report["skipped"]:
-        out += ["", "## Skipped", ""] + [f"- {s['label']}: {s['reason']}" for s in report["skipped"]]
-    if plots:
-        out += ["", "## Plots", ""] + [f"![{Path(p).stem}]({Path(p).name})" for p in plots]
+    out += markdown_tail(report, plots, "Plots")
     return "\n".join(out) + "\n"
+
+
+def csv_number(v: Any) -> str:
+    """A number of leaderboard.csv: ``repr`` of the float (reads back to the digit), empty for None."""
+    return "" if v is None else repr(float(v))
+
+
+def csv_text(columns: Sequence[str], rows: Iterable[dict[str, Any]]) -> str:
+    """The text of either suite's leaderboard.csv: a header of ``columns``, then one line per row (``\\n``
+    line ends)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
 
 
 def render_csv(report: dict[str, Any]) -> str:
@@ -362,9 +396,11 @@ def render_csv(report: dict[str, Any]) -> str:
     """
     contexts = {name: "" if c is None else json.dumps(c, separators=(",", ":"), allow_nan=False)
                 for name, c in suite_contexts(report).items()}  # fmt: skip
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(CSV_COLUMNS), lineterminator="\n")
-    w.writeheader()
+    return csv_text(CSV_COLUMNS, _csv_rows(report, contexts))
+
+
+def _csv_rows(report: dict[str, Any], contexts: dict[str, str]) -> Iterable[dict[str, Any]]:
+    num = csv_number
     for p in report["policies"]:
         for entry_name, entry in p["scenarios"].items():
             for r in entry["runs"]:
@@ -372,10 +408,7 @@ def render_csv(report: dict[str, Any]) -> str:
                     v = r.get(key)
                     return "" if v is None else repr(float(v[j]))
 
-                def num(v: Any) -> Any:
-                    return "" if v is None else repr(float(v))
-
-                w.writerow({
+                yield {
                     "rank": p["rank"], "policy": p["label"], "score": repr(p["score"]), "n_diverged": p["n_diverged"],
                     "scenario": r["scenario"], "entry": entry_name, "alpha": r["alpha"], "seed": r["seed"],
                     "ratio": num(r.get("ratio")),
@@ -386,8 +419,7 @@ def render_csv(report: dict[str, Any]) -> str:
                     "chattering_r": comp("chattering", 0), "chattering_phi": comp("chattering", 1),
                     "peak_u_r": comp("peak_u", 0), "peak_u_phi": comp("peak_u", 1),
                     "wall_time": r.get("wall_time", ""), "context": contexts.get(r["scenario"], ""),
-                })  # fmt: skip
-    return buf.getvalue()
+                }  # fmt: skip
 
 
 # ---------------------------------------------------------------------------
@@ -415,19 +447,39 @@ def claim_out_dir(out: str | Path, force: bool = False) -> ResultDir:
     return claim_dir(out, force=force, next_free=not force, is_result=has_result)
 
 
-def write_results(out_dir: Path | ResultDir, report: dict[str, Any], plots: Sequence[str] = ()) -> list[Path]:
-    """Write leaderboard.json, .csv and .md into ``out_dir`` (atomically); return the paths.
+@dataclass(frozen=True)
+class ResultFormat:
+    """How a suite's report becomes its :data:`RESULT_FILES`: leaderboard.json is the report itself (the same
+    for every suite), leaderboard.csv is ``render_csv(report)`` and leaderboard.md is
+    ``render_markdown(report, plots)``. A suite declares one; :func:`write_results` writes any."""
+
+    render_csv: Callable[[dict[str, Any]], str]
+    render_markdown: Callable[[dict[str, Any], Sequence[str]], str]
+
+    def files(self, report: dict[str, Any], plots: Sequence[str] = ()) -> dict[str, str]:
+        """File name -> text of the :data:`RESULT_FILES` of ``report``."""
+        return {
+            "leaderboard.json": json.dumps(report, indent=2, allow_nan=False) + "\n",
+            "leaderboard.csv": self.render_csv(report),
+            "leaderboard.md": self.render_markdown(report, plots),
+        }
+
+
+#: The files of a suite-1.0 run.
+SUITE1_FORMAT = ResultFormat(render_csv, render_markdown)
+
+
+def write_results(out_dir: Path | ResultDir, report: dict[str, Any], plots: Sequence[str] = (),
+                  fmt: ResultFormat = SUITE1_FORMAT) -> list[Path]:  # fmt: skip
+    """Write leaderboard.json, .csv and .md of a run of any suite into ``out_dir`` (atomically); return the paths.
 
     ``out_dir`` is a claimed :class:`~sosmc_gym.files.ResultDir` (the files are recorded in its
-    ``.incomplete`` marker; the caller completes it) or an existing directory.
+    ``.incomplete`` marker; the caller completes it) or an existing directory. ``fmt`` renders the suite's
+    CSV and Markdown (default: suite 1.0's; suite 2.0's is
+    :data:`~sosmc_gym.bench.leaderboard.output2.SUITE2_FORMAT`).
     """
-    files = {
-        "leaderboard.json": json.dumps(report, indent=2, allow_nan=False) + "\n",
-        "leaderboard.csv": render_csv(report),
-        "leaderboard.md": render_markdown(report, plots),
-    }
     paths = []
-    for name, text in files.items():
+    for name, text in fmt.files(report, plots).items():
         if isinstance(out_dir, ResultDir):
             paths.append(out_dir.write(name, text))
         else:
@@ -443,13 +495,19 @@ __all__ = [
     "CSV_COLUMNS",
     "RESULT_FILES",
     "SCHEMA_VERSION",
+    "SUITE1_FORMAT",
+    "ResultFormat",
     "build_report",
     "check_out_dir",
     "claim_out_dir",
     "compact_rows",
+    "csv_number",
+    "csv_text",
     "effort_rows",
     "format_um",
     "has_result",
+    "markdown_head",
+    "markdown_tail",
     "md_table",
     "policy_errors",
     "provenance",

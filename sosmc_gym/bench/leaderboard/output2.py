@@ -7,10 +7,8 @@ atomically into a claimed directory as in suite 1.0 (:mod:`sosmc_gym.bench.leade
 
 from __future__ import annotations
 
-import csv
 import io
-import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +16,7 @@ import numpy as np
 
 from ...files import ResultDir, atomic_write
 from ...tables import PrintedTable
+from .output import ResultFormat, csv_number, csv_text, markdown_head, markdown_tail
 from .output import format_um as _um
 from .output import md_table as _md_table
 
@@ -179,17 +178,9 @@ def _errors(report: dict[str, Any]) -> list[str]:
 
 def render_markdown2(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
     """leaderboard.md of a suite-2.0 run: the tracks (generalization first), the sets, exposure, provenance."""
-    prov = report["provenance"]
-    git = prov["git"]
-    commit = "unknown" if git["commit"] is None else git["commit"][:12] + (" (dirty)" if git["dirty"] else "")
-    m = prov["machine"]
     ref = report["scoring"]["reference"]
     out = [
-        "# sosmc-gym leaderboard",
-        "",
-        f"Suite {report['suite_version']}, sosmc-gym {prov['package_version']}, commit {commit}, "
-        f"{prov['created_utc']}, wall time {prov['wall_time_s']:.1f} s on {m['cpu_count']} x {m['cpu']} "
-        f"({m['platform']}, Python {m['python']}, {prov['jobs']} worker(s)).",
+        *markdown_head(report),
         "",
         f"Per draw, rho = RMS / RMS({ref}) on the same draw, RMS = hypot(rms_r, rms_phi) over the last revolution. "
         "A run fails when it diverges, raises, times out or its RMS exceeds 1 mm; a failed draw counts as "
@@ -244,49 +235,32 @@ def render_markdown2(report: dict[str, Any], plots: Sequence[str] = ()) -> str:
     errs = _errors(report)
     if errs:
         out += ["", "## Policy errors (counted as failures)", "", *errs]
-    if report["skipped"]:
-        out += ["", "## Skipped", ""] + [f"- {s['label']}: {s['reason']}" for s in report["skipped"]]
-    if plots:
-        out += ["", "## Performance profiles (fraction of draws with rho <= tau)", ""]
-        out += [f"![{Path(p).stem}]({Path(p).name})" for p in plots]
+    out += markdown_tail(report, plots, "Performance profiles (fraction of draws with rho <= tau)")
     return "\n".join(out) + "\n"
 
 
 def render_csv2(report: dict[str, Any]) -> str:
     """leaderboard.csv of a suite-2.0 run: one row per (policy, set, draw), columns :data:`CSV_COLUMNS2`
     (floats by ``repr``; empty where a value is None)."""
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(CSV_COLUMNS2), lineterminator="\n")
-    w.writeheader()
+    return csv_text(CSV_COLUMNS2, _csv_rows(report))
 
-    def num(v: Any) -> Any:
-        return "" if v is None else repr(float(v))
 
+def _csv_rows(report: dict[str, Any]) -> Iterable[dict[str, Any]]:
+    num = csv_number
     for p in report["policies"]:
         for name, entry in p["sets"].items():
             for r in entry["runs"]:
-                w.writerow({
+                yield {
                     "policy": p["label"], "set": name, "index": r["index"], "component": r["component"],
                     "seed": r["seed"], "ratio": num(r["ratio"]), "failed": r["failed"], "rms_r": num(r["rms_r"]),
                     "rms_phi": num(r["rms_phi"]), "rms": num(r["rms"]), "diverged": r["diverged"],
                     "divergence_time": num(r.get("divergence_time")), "reason": r.get("reason", ""),
                     "error_kind": r.get("error_kind", ""), "error": r.get("error", ""),
-                })  # fmt: skip
-    return buf.getvalue()
+                }  # fmt: skip
 
 
-def write_results2(out_dir: Path | ResultDir, report: dict[str, Any], plots: Sequence[str] = ()) -> list[Path]:
-    """Write leaderboard.json, .csv and .md of a suite-2.0 run into ``out_dir`` (atomically); their paths."""
-    files = {
-        "leaderboard.json": json.dumps(report, indent=2, allow_nan=False) + "\n",
-        "leaderboard.csv": render_csv2(report),
-        "leaderboard.md": render_markdown2(report, plots),
-    }
-    paths = []
-    for name, text in files.items():
-        paths.append(out_dir.write(name, text) if isinstance(out_dir, ResultDir) else atomic_write(Path(out_dir) / name,
-                                                                                                      text))
-    return paths
+#: The files of a suite-2.0 run (written by :func:`~sosmc_gym.bench.leaderboard.output.write_results`).
+SUITE2_FORMAT = ResultFormat(render_csv2, render_markdown2)
 
 
 def plot_profiles(report: dict[str, Any], out_dir: Path | ResultDir) -> list[Path]:
@@ -346,6 +320,7 @@ def plot_profiles(report: dict[str, Any], out_dir: Path | ResultDir) -> list[Pat
 
 __all__ = [
     "CSV_COLUMNS2",
+    "SUITE2_FORMAT",
     "effort_rows",
     "plot_profiles",
     "render_csv2",
@@ -355,5 +330,4 @@ __all__ = [
     "set_rows",
     "track_rows",
     "track_tables",
-    "write_results2",
 ]
