@@ -43,6 +43,16 @@ def cli_cmd(*args: str) -> list[str]:
     return [*([exe] if exe else [sys.executable, "-m", "sosmc_gym.cli"]), *args]
 
 
+def die_with_parent() -> None:  # pragma: no cover - runs in the child
+    """A subprocess of these tests ends when the test process does (Linux: PR_SET_PDEATHSIG = SIGKILL)."""
+    import contextlib
+    import ctypes
+    import ctypes.util
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").prctl(1, int(signal.SIGKILL), 0, 0, 0)
+
+
 def cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
     return subprocess.run(cli_cmd(*args), capture_output=True, text=True, env=ENV, timeout=timeout, check=False)
 
@@ -319,7 +329,7 @@ def test_run_experiment_sim_cli(tmp_path):
 
 def start_server(*args: str) -> tuple[subprocess.Popen, int]:
     proc = subprocess.Popen(cli_cmd("plant-server", "--port", "0", *args), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=ENV)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True, env=ENV, preexec_fn=die_with_parent)  # fmt: skip
     line = proc.stdout.readline()
     assert "listening on udp://127.0.0.1:" in line, line + proc.stderr.read()
     return proc, int(line.split("udp://127.0.0.1:")[1].split()[0])
@@ -363,7 +373,7 @@ def test_ctrl_c_writes_the_log(tmp_path):
     out_dir = tmp_path / "run"
     proc = subprocess.Popen(cli_cmd("run-experiment", "--policy", "sosmc", "--duration", "600", "--out",
                                     str(out_dir)), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=ENV)  # fmt: skip
+                            env=ENV, preexec_fn=die_with_parent)  # fmt: skip
     try:
         line = proc.stderr.readline()
         assert "running sosmc on sim" in line, line
