@@ -19,6 +19,13 @@ SUITE_MODULES = ("bench/leaderboard", "bench/suite2", "commands/leaderboard.py")
 USER_MODULE = '''
 def broken(obs):
     raise RuntimeError("two\\n  lines")
+
+class Unbuildable:
+    def __init__(self, alpha=1.0):
+        raise RuntimeError("cannot\\n  build")
+
+    def __call__(self, obs):
+        return None
 '''
 
 
@@ -120,3 +127,27 @@ def test_suite1_files_by_the_same_writer(tmp_path):
     assert md.startswith("# sosmc-gym leaderboard\n\nSuite 1.0, sosmc-gym ")
     assert md.endswith("\n## Skipped\n\n- x: test\n\n## Plots\n\n![leaderboard_rms](leaderboard_rms.png)\n")
     assert (tmp_path / "leaderboard.csv").read_text().splitlines()[0] == ",".join(output.CSV_COLUMNS)
+
+
+def test_both_suites_take_the_user_policies_through_one_function(user_module, tmp_path, monkeypatch, capsys):
+    from sosmc_gym.cli import main
+    from sosmc_gym.commands import leaderboard as cmd
+
+    real, probes = cmd.take_user_policies, []
+
+    def spy(args, specs, skipped, probe, timeout, err):
+        probes.append(probe.name)
+        return real(args, specs, skipped, probe, timeout, err)
+
+    monkeypatch.setattr(cmd, "take_user_policies", spy)
+    lines = []
+    for suite in (["--suite", "1.0", "--scenario", "nominal"], ["--set", "nominal"]):
+        code = main(["leaderboard", *suite, "--no-agents", "--no-ilc", "--policy", f"{user_module}:Unbuildable",
+                     "--out", str(tmp_path / "out"), "-j", "1"])  # fmt: skip
+        assert code == 2
+        lines.append(capsys.readouterr().err.strip().splitlines())
+    assert probes == ["nominal", "nominal-probe"]
+    assert lines[0] == lines[1]
+    assert len(lines[0]) == 1
+    assert lines[0][0].endswith(f"--policy '{user_module}:Unbuildable' cannot be loaded: RuntimeError: cannot build")
+    assert not (tmp_path / "out").exists()  # refused before the run

@@ -39,6 +39,7 @@ import argparse
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -199,8 +200,8 @@ def run(args: argparse.Namespace) -> int:
     import signal
     import sys
 
-    from ..bench.backends import Interrupted, call_with_timeout, ending_children, handle_signals, must_propagate
-    from ..bench.leaderboard import default_policies, parse_user_policy, run_leaderboard
+    from ..bench.backends import Interrupted, ending_children, handle_signals
+    from ..bench.leaderboard import default_policies, run_leaderboard
     from ..bench.leaderboard.output import (
         check_out_dir,
         claim_out_dir,
@@ -230,28 +231,7 @@ def run(args: argparse.Namespace) -> int:
             specs, skipped = default_policies(
                 include_agents=not args.no_agents, include_ilc=not args.no_ilc, include_ilc_relearn=args.ilc_relearn
             )
-            env_id = user_env_id(args)
-            for text in unique_policies(args.policy, err):
-                spec = parse_user_policy(text, env_id, announce=lambda m: err.print(m, style="yellow", markup=False))
-                if spec.label in [s.label for s in specs] and spec.kind in ("agent", "sb3"):
-                    # e.g. two runs' best.zip: tell them apart by their folder
-                    spec = replace(spec, label=f"{spec.label} ({Path(spec.target).parent.name})")
-                if spec.label in [s.label for s in specs]:
-                    raise SosmcError(f"policy {spec.label!r} is already in the leaderboard")
-                try:  # a policy the user named that cannot be built at all: fail now, not after the run
-                    call_with_timeout(spec.build, (scenarios[0],), {}, timeout)
-                except BaseException as exc:
-                    if must_propagate(exc):
-                        raise
-                    why = exception_text(exc)
-                    raise SosmcError(f"--policy {text!r} cannot be loaded: {why}") from exc
-                specs.append(spec)
-            if args.no_agents:
-                skipped.append({"label": "RL agents", "reason": "--no-agents"})
-            if args.no_ilc:
-                skipped.append({"label": "ILC", "reason": "--no-ilc"})
-            for s in skipped:
-                err.print(f"[yellow]skipped {s['label']}: {s['reason']}")
+            take_user_policies(args, specs, skipped, scenarios[0], timeout, err)
 
             from ..bench.suite2.batch import warm_up_kernels
 
@@ -298,6 +278,41 @@ def run(args: argparse.Namespace) -> int:
             raise  # the command line's KeyboardInterrupt handling: "interrupted", status 130
         print(f"sosmc-gym leaderboard: terminated by {signal.Signals(exc.signum).name}", file=sys.stderr)
         return 128 + exc.signum
+
+
+def take_user_policies(args: argparse.Namespace, specs: list[Any], skipped: list[dict[str, str]], probe: Scenario,
+                       timeout: float | None, err: Console) -> None:  # fmt: skip
+    """The user's policies of either suite: append each ``--policy`` (:func:`unique_policies`, ``--env``) to
+    ``specs``, then the ``--no-agents``/``--no-ilc`` notes to ``skipped``, and print every skip on ``err``.
+
+    A model file whose label is taken already is told apart by its folder (e.g. two runs' ``best.zip``); a label
+    still taken, or a policy that cannot be built on ``probe`` within ``timeout`` seconds, raises
+    :class:`SosmcError` (one line), before the run rather than after it.
+    """
+    from ..bench.backends import call_with_timeout, must_propagate
+    from ..bench.leaderboard import parse_user_policy
+
+    env_id = user_env_id(args)
+    for text in unique_policies(args.policy, err):
+        spec = parse_user_policy(text, env_id, announce=lambda m: err.print(m, style="yellow", markup=False))
+        if spec.label in [s.label for s in specs] and spec.kind in ("agent", "sb3"):
+            # e.g. two runs' best.zip: tell them apart by their folder
+            spec = replace(spec, label=f"{spec.label} ({Path(spec.target).parent.name})")
+        if spec.label in [s.label for s in specs]:
+            raise SosmcError(f"policy {spec.label!r} is already in the leaderboard")
+        try:  # a policy the user named that cannot be built at all: fail now, not after the run
+            call_with_timeout(spec.build, (probe,), {}, timeout)
+        except BaseException as exc:
+            if must_propagate(exc):
+                raise
+            raise SosmcError(f"--policy {text!r} cannot be loaded: {exception_text(exc)}") from exc
+        specs.append(spec)
+    if args.no_agents:
+        skipped.append({"label": "RL agents", "reason": "--no-agents"})
+    if args.no_ilc:
+        skipped.append({"label": "ILC", "reason": "--no-ilc"})
+    for s in skipped:
+        err.print(f"[yellow]skipped {s['label']}: {s['reason']}")
 
 
 def unique_policies(texts: Sequence[str], err: Console) -> list[str]:
@@ -354,8 +369,7 @@ ILC_RELEARN_LABEL = "ILC re-learned on the task"
 
 def run_suite2_command(args: argparse.Namespace) -> int:
     """The suite-2.0 leaderboard (see the module docstring); returns the exit status."""
-    from ..bench.backends import call_with_timeout, must_propagate
-    from ..bench.leaderboard import default_policies, parse_user_policy
+    from ..bench.leaderboard import default_policies
     from ..bench.leaderboard.output import check_out_dir, claim_out_dir, write_results
     from ..bench.leaderboard.output2 import SUITE2_FORMAT, plot_profiles, track_tables
     from ..bench.leaderboard.policies import PolicySpec
@@ -371,27 +385,7 @@ def run_suite2_command(args: argparse.Namespace) -> int:
     if not args.no_ilc and "repeat" in tracks:
         specs.append(PolicySpec(f"{ILC_RELEARN_LABEL} ({ILC_TRIALS} trials)", "ilc", "sosmc_gym.policies.ilc"))
     probe = Scenario("nominal-probe", "the nominal task", context=Context(), seed=0)
-    env_id = user_env_id(args)
-    for text in unique_policies(args.policy, err):
-        spec = parse_user_policy(text, env_id, announce=lambda m: err.print(m, style="yellow", markup=False))
-        if spec.label in [s.label for s in specs] and spec.kind in ("agent", "sb3"):
-            spec = replace(spec, label=f"{spec.label} ({Path(spec.target).parent.name})")
-        if spec.label in [s.label for s in specs]:
-            raise SosmcError(f"policy {spec.label!r} is already in the leaderboard")
-        try:
-            call_with_timeout(spec.build, (probe,), {}, timeout)
-        except BaseException as exc:
-            if must_propagate(exc):
-                raise
-            why = exception_text(exc)
-            raise SosmcError(f"--policy {text!r} cannot be loaded: {why}") from exc
-        specs.append(spec)
-    if args.no_agents:
-        skipped.append({"label": "RL agents", "reason": "--no-agents"})
-    if args.no_ilc:
-        skipped.append({"label": "ILC", "reason": "--no-ilc"})
-    for s in skipped:
-        err.print(f"[yellow]skipped {s['label']}: {s['reason']}")
+    take_user_policies(args, specs, skipped, probe, timeout, err)
     from ..bench.suite2.batch import warm_up_kernels
 
     warm_up_kernels()  # a fresh install compiles here, announced once, before the workers start
