@@ -600,7 +600,7 @@ def test_ray_init_that_never_returns_is_bounded(monkeypatch):
         def init(**kwargs):
             time.sleep(60)
 
-    monkeypatch.setattr(backends, "import_ray", lambda: NeverAnswers)
+    monkeypatch.setattr(backends.ray, "import_ray", lambda: NeverAnswers)  # init_ray looks it up in its module
     server = socket.socket()
     server.bind(("127.0.0.1", 0))
     server.listen(1)  # accepts the TCP connection, never speaks Ray

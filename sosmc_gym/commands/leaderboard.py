@@ -45,11 +45,11 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from ..argtypes import WORKERS, float_range, nonempty_path, nonempty_str
-from ..bench.backends import add_backend_arguments
 from ..bench.scenarios import SCENARIOS, Scenario, get_scenario, scenario_from_file
 from ..bench.suite2.sets import SETS, TRACKS
 from ..errors import SosmcError, exception_text
 from ..tables import FULL_WIDTH, output_width
+from ._options import add_backend_arguments
 
 #: Benchmark suites of ``--suite``.
 SUITES = ("2.0", "1.0")

@@ -11,7 +11,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ..argtypes import WORKERS, int_range, nonempty_path
-from ..bench.backends import add_backend_arguments
+from ._options import add_backend_arguments
 
 if TYPE_CHECKING:
     from ..sim.context import Context
