@@ -27,6 +27,7 @@ from typing import Any
 
 from sosmc_gym.argtypes import float_range, int_range
 from sosmc_gym.errors import SosmcError
+from sosmc_gym.policies.agents import ALGOS  # ``--algo``: the algorithms an agent's metadata may name
 
 #: RTRobotEnv settings for training the residual agents (the evaluation always uses the plain benchmark env):
 #: the quadratic reward clipped at 20 per step, no divergence penalty.
@@ -211,8 +212,6 @@ DR_ENV_VARIANTS: tuple[dict[str, Any], ...] = (
     {},
 )
 
-#: ``--algo``: Stable-Baselines3's PPO, SAC, TD3 and sb3-contrib's RecurrentPPO (``pip install sb3-contrib``).
-ALGOS = ("ppo", "sac", "td3", "recurrent_ppo")
 #: ``learning_rate="lin_<initial>"`` (the RL Zoo's spelling): the rate falls linearly from ``initial`` to 0.
 LINEAR_PREFIX = "lin_"
 

@@ -6,7 +6,7 @@ benchmark plant, prints the metric of every trial, and saves the frozen policy t
 The output is named explicitly: ``--out PATH`` (no suffix), or ``--ship`` for the shipped
 ``ilc_sosmc`` in :data:`sosmc_gym.policies.agents.PRETRAINED_DIR` (the package data folder, wherever
 the package is installed; nothing depends on the working directory). A shipped file is loaded
-only once the manifest lists it: run ``python -m sosmc_gym.policies.agents --write-manifest`` after
+only once the manifest lists it: run ``python -m sosmc_gym.commands.manifest --write-manifest`` after
 ``--ship``. Load a policy with ``sosmc_gym.policies.ilc.ILCPolicy.load(path)``.
 """
 

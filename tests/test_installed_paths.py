@@ -1,7 +1,7 @@
 """Nothing of the shipped product depends on the working directory being the checkout (issue 12).
 
 - ``python -m sosmc_gym.baselines.evaluate`` finds the shipped ILC in the package data (not in
-  ``./baselines/pretrained``) and refuses a user-given ``--ilc`` that is not there;
+  ``./sosmc_gym/policies/pretrained``) and refuses a user-given ``--ilc`` that is not there;
 - ``python -m sosmc_gym.baselines.ilc`` writes only where it is told (``--out`` or ``--ship``);
 - every dotted ``sosmc_gym.*`` path stored in the shipped metadata, and every entry point of the
   registered ``RTRobot*`` ids, resolves to an object of the installed package.
@@ -111,7 +111,7 @@ def test_every_registered_entry_point_resolves() -> None:
 
 def test_evaluate_finds_the_shipped_ilc_outside_the_checkout(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                             capsys: pytest.CaptureFixture[str]) -> None:
-    monkeypatch.chdir(tmp_path)  # no ./baselines/pretrained here
+    monkeypatch.chdir(tmp_path)  # no ./sosmc_gym/policies/pretrained here
     assert evaluate_cmd.main(["--agents", "--scenarios", "nominal", "--json", "out/res.json"]) == 0
     table = capsys.readouterr().out.splitlines()
     assert table[0] == "| scenario | SOSMC gamma=100 | ILC (ilc_sosmc) |"

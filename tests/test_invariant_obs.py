@@ -26,7 +26,6 @@ from sosmc_gym.envs.wrappers import (
     INVARIANT_OBSERVATIONS,
     N_INVARIANT_OBS,
     RESIDUAL_OBS_NAMES,
-    RESIDUAL_OBSERVATIONS,
     ResidualAction,
     make_residual_env,
     path_sense,
@@ -92,7 +91,6 @@ def test_names_and_space():
     assert (env.observation_space.high == 10).all()
     assert env.obs_names == INVARIANT_OBS_NAMES
     assert make_residual_env().observation_space.shape == (26,)  # the default stays the full observation
-    assert agents.RESIDUAL_OBSERVATION_KINDS == RESIDUAL_OBSERVATIONS
 
 
 def test_path_sense():

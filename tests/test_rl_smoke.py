@@ -200,7 +200,7 @@ def test_hyperparameter_table_is_complete():
 def test_shipped_agents_load_and_evaluate():
     paths = list_shipped_agents()
     if not paths:
-        pytest.skip("no shipped agents in baselines/pretrained/")
+        pytest.skip("no shipped agents in sosmc_gym/policies/pretrained/")
     ref = evaluate(AdaptiveSOSMC(gamma=100))
     for path in paths:
         assert path.stat().st_size < 2_000_000, path  # MLP policies: 256 x 256 with its Adam state is 1.8 MB
@@ -247,7 +247,7 @@ def test_shipped_agents_within_tolerance_on_other_cpu_kernels(var, value):
     if not torch.backends.mkl.is_available():
         pytest.skip("torch is not built with MKL")
     if not list_shipped_agents():
-        pytest.skip("no shipped agents in baselines/pretrained/")
+        pytest.skip("no shipped agents in sosmc_gym/policies/pretrained/")
     env = {k: v for k, v in os.environ.items() if k not in ("MKL_CBWR", "MKL_ENABLE_INSTRUCTIONS")}
     env[var] = value  # the two kernel paths farthest from the training machine's in the benchmark
     out = subprocess.run([sys.executable, "-c", _NOMINAL_IN_CHILD], env=env, capture_output=True, text=True,

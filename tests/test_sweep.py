@@ -329,10 +329,3 @@ def test_local_backend_retries_after_a_killed_pool_worker(tmp_path):
     assert victim["history"][0]["attempts"] == 1
 
 
-def test_sweep_algorithms_are_the_training_scripts():
-    """The sweep's own list (kept without importing the training script) names the same algorithms."""
-    from sosmc_gym.baselines.hyperparams import ALGOS as TRAIN_ALGOS
-
-    from sosmc_gym.bench.sweep.spec import ALGOS
-
-    assert ALGOS == TRAIN_ALGOS

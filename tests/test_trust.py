@@ -21,6 +21,7 @@ import pytest
 
 from sosmc_gym.bench.leaderboard import policies as lbp
 from sosmc_gym.bench.scenarios import get_scenario
+from sosmc_gym.commands import manifest as manifest_command
 from sosmc_gym.errors import SosmcError
 from sosmc_gym.policies import agents
 from sosmc_gym.policies.ilc import ILCPolicy
@@ -59,10 +60,11 @@ def write_metadata(path: Path, **extra) -> Path:
 
 @pytest.fixture
 def shipped_copy(tmp_path, monkeypatch):
-    """A copy of baselines/pretrained/ that the agents module (and the leaderboard) use as the shipped folder."""
+    """A copy of sosmc_gym/policies/pretrained/ that the agents module (and the leaderboard) use as shipped folder."""
     d = tmp_path / "pretrained"
     shutil.copytree(REAL_DIR, d)
-    monkeypatch.setattr(agents, "PRETRAINED_DIR", d)
+    monkeypatch.setattr(agents.manifest, "PRETRAINED_DIR", d)  # its home, read by the agents' functions
+    monkeypatch.setattr(agents, "PRETRAINED_DIR", d)  # the package's name for it, read by the leaderboard
     monkeypatch.setattr(lbp, "_AGENT_CACHE", {})
     return d
 
@@ -96,17 +98,17 @@ def test_write_and_check_manifest(tmp_path, capsys):
     shutil.copytree(REAL_DIR, d)
     (d / agents.MANIFEST_NAME).unlink()
     assert agents.list_shipped_agents(d) == []  # no manifest: nothing is shipped
-    assert agents.main(["--check-manifest", "--folder", str(d)]) == 1
-    assert agents.main(["--write-manifest", "--folder", str(d)]) == 0
+    assert manifest_command.main(["--check-manifest", "--folder", str(d)]) == 1
+    assert manifest_command.main(["--write-manifest", "--folder", str(d)]) == 0
     assert json.loads((d / agents.MANIFEST_NAME).read_text())["files"] == agents.read_manifest(REAL_DIR)
-    assert agents.main(["--check-manifest", "--folder", str(d)]) == 0
+    assert manifest_command.main(["--check-manifest", "--folder", str(d)]) == 0
     (d / "new.npz").write_bytes(b"x")
     (d / "ppo_residual_sosmc_suite2_turning.json").write_text("{}")
     problems = agents.check_manifest(d)
     assert any(p.startswith("new.npz: not listed") for p in problems)
     name = "ppo_residual_sosmc_suite2_turning.json"
     assert any(name in p and "differs from the MANIFEST.json entry" in p for p in problems)
-    assert agents.main(["--check-manifest", "--folder", str(d)]) == 1
+    assert manifest_command.main(["--check-manifest", "--folder", str(d)]) == 1
     assert "difference" in capsys.readouterr().out
 
 

@@ -12,7 +12,7 @@ The ranked set (:func:`default_policies`):
 - the reference controllers of SPEC section 4: adaptive SOSMC with gamma in {0, 1, 10, 100},
   modified SOSMC (gamma = 100), Kelly (gamma = 100) and the computed-torque PD baseline,
   built by :func:`sosmc_gym.controllers.make_controller` with the scenario's ``theta_hat0``;
-- the shipped ILC policy of :mod:`sosmc_gym.policies.ilc` (``baselines/pretrained/ilc_sosmc.npz``: a
+- the shipped ILC policy of :mod:`sosmc_gym.policies.ilc` (``sosmc_gym/policies/pretrained/ilc_sosmc.npz``: a
   feedforward learned offline over repeated trials on the nominal task on top of SOSMC, then
   frozen), the reference policy residual RL is compared with; its feedforward belongs to the
   nominal circle, so on other paths and plants it shows what a frozen ILC is worth there (its
@@ -25,8 +25,8 @@ The ranked set (:func:`default_policies`):
   policy: the ILC re-learned on each scenario's own task (another noise seed,
   :meth:`~sosmc_gym.policies.ilc.ILCPolicy.learn`'s default number of trials) before it is evaluated,
   i.e. what repetition of the very task buys;
-- every shipped RL agent: the ``baselines/pretrained/*.zip`` models listed, with their
-  metadata, in ``baselines/pretrained/MANIFEST.json`` and matching its SHA-256
+- every shipped RL agent: the ``sosmc_gym/policies/pretrained/*.zip`` models listed, with their
+  metadata, in ``sosmc_gym/policies/pretrained/MANIFEST.json`` and matching its SHA-256
   (:func:`sosmc_gym.policies.agents.list_shipped_agents`), when Stable-Baselines3 is installed.
   Agents that cannot be loaded are skipped, with the reason; so are listed files whose hash
   differs (refused, never unpickled) and model files the manifest does not list (ignored,
@@ -72,7 +72,7 @@ import importlib.util
 import inspect
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -103,18 +103,6 @@ TUNED_POLICIES: tuple[tuple[str, str], ...] = (
 
 #: Kinds of :class:`PolicySpec`.
 KINDS = ("reference", "ilc", "ilc_shipped", "agent", "callable", "sb3")
-
-#: Relative cost of a task of each kind (0: the most expensive), the one order both suites' runners submit
-#: their tasks in (:func:`submission_order`): the ILC re-learned per task first, then the network policies, a
-#: user's callable, the frozen ILC, the reference controllers. It orders the work only: results come back in
-#: plan order whatever order they finish in.
-COST_RANK = {"ilc": 0, "agent": 1, "sb3": 1, "callable": 2, "ilc_shipped": 3, "reference": 4}
-
-
-def submission_order(kinds: Sequence[str]) -> list[int]:
-    """Indices of tasks whose policies are of ``kinds`` (in plan order), longest first (:data:`COST_RANK`; ties
-    in plan order), so that no worker is left with a long task at the end."""
-    return sorted(range(len(kinds)), key=lambda i: (COST_RANK.get(kinds[i], COST_RANK["callable"]), i))
 
 
 @dataclass(frozen=True)
@@ -280,7 +268,7 @@ def _build_ilc(scenario: Scenario, n_trials: int | None = None) -> Any:
     return policy
 
 
-#: Manifest name of the shipped, frozen ILC policy (in ``baselines/pretrained/``).
+#: Manifest name of the shipped, frozen ILC policy (in ``sosmc_gym/policies/pretrained/``).
 SHIPPED_ILC = "ilc_sosmc.npz"
 
 
@@ -432,8 +420,8 @@ def shipped_agent_specs() -> tuple[list[PolicySpec], list[dict[str, str]]]:
     except Exception as exc:
         return [], [{"label": "RL agents", "reason": f"listing shipped agents failed: {exception_text(exc)}"}]
     if not paths:
-        return [], [{"label": "RL agents", "reason": "no shipped agents found (baselines/pretrained/*.zip listed "
-                                                     "in MANIFEST.json)"}, *refused]
+        return [], [{"label": "RL agents", "reason": "no shipped agents found (sosmc_gym/policies/pretrained/*.zip "
+                                                     "listed in MANIFEST.json)"}, *refused]
     if not _module_available("stable_baselines3"):
         return [], [
             {"label": f"RL {Path(p).stem}", "reason": "stable-baselines3 is not installed (pip install sosmc-gym[rl])"}
@@ -667,7 +655,6 @@ def parse_user_policy(text: str, env_id: str | None = None, announce: Any = None
 
 
 __all__ = [
-    "COST_RANK",
     "KINDS",
     "REFERENCE_LABEL",
     "REFERENCE_POLICIES",
@@ -687,6 +674,5 @@ __all__ = [
     "shipped_ilc_specs",
     "single_thread_torch",
     "spec_agent",
-    "submission_order",
     "tuned_specs",
 ]

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 from ...errors import SosmcError
+from ...policies.agents import ALGOS
 from ...sim.context import (
     DERIVED_FEATURES,
     MAX_CONTEXT_FILE_BYTES,
@@ -28,9 +29,6 @@ from ...sim.context import (
     feature_names,
     read_context_file,
 )
-
-#: Algorithms of ``sosmc_gym.baselines.train`` (kept in sync with ``sosmc_gym.baselines.hyperparams.ALGOS``).
-ALGOS = ("ppo", "sac", "td3", "recurrent_ppo")
 
 #: Base controllers of the residual task; ``"none"`` trains a direct agent.
 RESIDUALS = ("sosmc", "sosmc_modified", "kelly", "pd", "none")
