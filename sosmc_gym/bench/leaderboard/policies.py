@@ -72,7 +72,7 @@ import importlib.util
 import inspect
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -103,6 +103,18 @@ TUNED_POLICIES: tuple[tuple[str, str], ...] = (
 
 #: Kinds of :class:`PolicySpec`.
 KINDS = ("reference", "ilc", "ilc_shipped", "agent", "callable", "sb3")
+
+#: Relative cost of a task of each kind (0: the most expensive), the one order both suites' runners submit
+#: their tasks in (:func:`submission_order`): the ILC re-learned per task first, then the network policies, a
+#: user's callable, the frozen ILC, the reference controllers. It orders the work only: results come back in
+#: plan order whatever order they finish in.
+COST_RANK = {"ilc": 0, "agent": 1, "sb3": 1, "callable": 2, "ilc_shipped": 3, "reference": 4}
+
+
+def submission_order(kinds: Sequence[str]) -> list[int]:
+    """Indices of tasks whose policies are of ``kinds`` (in plan order), longest first (:data:`COST_RANK`; ties
+    in plan order), so that no worker is left with a long task at the end."""
+    return sorted(range(len(kinds)), key=lambda i: (COST_RANK.get(kinds[i], COST_RANK["callable"]), i))
 
 
 @dataclass(frozen=True)
@@ -655,6 +667,7 @@ def parse_user_policy(text: str, env_id: str | None = None, announce: Any = None
 
 
 __all__ = [
+    "COST_RANK",
     "KINDS",
     "REFERENCE_LABEL",
     "REFERENCE_POLICIES",
@@ -674,5 +687,6 @@ __all__ = [
     "shipped_ilc_specs",
     "single_thread_torch",
     "spec_agent",
+    "submission_order",
     "tuned_specs",
 ]
