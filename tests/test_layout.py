@@ -2,8 +2,8 @@
 
 Layers, lowest first (a module may import its own layer and the layers below it):
 
-0. ``sosmc_gym.errors``, ``sosmc_gym._jit``, ``sosmc_gym.files``, ``sosmc_gym.provenance``, ``sosmc_gym.argtypes``
-   (base utilities)
+0. ``sosmc_gym.errors``, ``sosmc_gym._jit``, ``sosmc_gym.files``, ``sosmc_gym.provenance``, ``sosmc_gym.argtypes``,
+   ``sosmc_gym.tables`` (base utilities)
 1. ``sosmc_gym.sim``: parameters, dynamics, integrator, kernel, trajectories, metric (no gymnasium)
 2. ``sosmc_gym.controllers``: the reference laws
 3. ``sosmc_gym.envs``: the Gymnasium environments, wrappers, adapters, the episode runner
@@ -12,6 +12,22 @@ Layers, lowest first (a module may import its own layer and the layers below it)
    sweeps, training, export and the real-time runner
 6. ``sosmc_gym.commands``, ``sosmc_gym.cli``: the command line
 7. ``sosmc_gym`` (``__init__``): the public names and the registrations
+
+Layer 5 is ordered itself, by sub-layer (:data:`BENCH_SUBLAYERS`, lowest first; a module of layer 5 may import
+its own sub-layer and those below it):
+
+0. ``bench.scenarios``, ``bench.stats``, ``bench.backends``, ``bench.plotting``, ``bench.reference_sim``: the
+   scenario suite, the statistics, the execution backends, the plots, the reference simulation
+1. ``bench.suite2``, ``bench.export``: the batched suite 2.0 runner and its scoring; result files
+2. ``bench.tuning``, ``bench.sweep.spec``: the tuning objective; the sweep's spec (read by ``train --context``)
+3. ``bench.leaderboard``, ``bench.reproduce``: the leaderboards; the paper's reproduction
+4. ``baselines``, ``bench.atlas``, ``deploy``: training and evaluation of the agents; the robustness atlas;
+   export and the real-time runner
+5. ``bench.sweep``: multi-seed training sweeps (they run ``baselines.train``)
+
+No module imports a higher layer by name either: a string literal naming a ``sosmc_gym`` module of a higher
+layer (or sub-layer) passed to ``importlib.util.find_spec``, ``importlib.import_module`` or ``__import__`` is
+refused like an import statement.
 
 The check is static (the ``ast`` of every module, lazy imports inside functions included), so an import
 that only runs on some code path cannot hide from it.
@@ -35,6 +51,7 @@ LAYERS: tuple[tuple[str, int], ...] = (
     ("sosmc_gym.files", 0),
     ("sosmc_gym.provenance", 0),
     ("sosmc_gym.argtypes", 0),
+    ("sosmc_gym.tables", 0),
     ("sosmc_gym.sim", 1),
     ("sosmc_gym.controllers", 2),
     ("sosmc_gym.envs", 3),
@@ -48,9 +65,44 @@ LAYERS: tuple[tuple[str, int], ...] = (
 )
 
 
+#: Sub-layers of layer 5 (prefix, rank), lowest first; the longest matching prefix wins (see the module docstring).
+BENCH_SUBLAYERS: tuple[tuple[str, int], ...] = (
+    ("sosmc_gym.bench", 0),
+    ("sosmc_gym.bench.scenarios", 0),
+    ("sosmc_gym.bench.stats", 0),
+    ("sosmc_gym.bench.backends", 0),
+    ("sosmc_gym.bench.plotting", 0),
+    ("sosmc_gym.bench.reference_sim", 0),
+    ("sosmc_gym.bench.suite2", 1),
+    ("sosmc_gym.bench.export", 1),
+    ("sosmc_gym.bench.tuning", 2),
+    ("sosmc_gym.bench.sweep.spec", 2),
+    ("sosmc_gym.bench.leaderboard", 3),
+    ("sosmc_gym.bench.reproduce", 3),
+    ("sosmc_gym.baselines", 4),
+    ("sosmc_gym.bench.atlas", 4),
+    ("sosmc_gym.deploy", 4),
+    ("sosmc_gym.bench.sweep", 5),
+)
+
+
+def _longest(table: tuple[tuple[str, int], ...], module: str) -> int | None:
+    found = [p for p, _ in table if module == p or module.startswith(p + ".")]
+    return dict(table)[max(found, key=len)] if found else None
+
+
 def layer_of(module: str) -> int:
-    best = max((p for p, _ in LAYERS if module == p or module.startswith(p + ".")), key=len)
-    return dict(LAYERS)[best]
+    layer = _longest(LAYERS, module)
+    assert layer is not None, module
+    return layer
+
+
+def rank_of(module: str) -> tuple[int, int]:
+    """(layer, sub-layer) of a module; the sub-layer is 0 outside layer 5."""
+    layer = layer_of(module)
+    sub = _longest(BENCH_SUBLAYERS, module) if layer == 5 else 0
+    assert sub is not None, f"{module}: add it to BENCH_SUBLAYERS"
+    return layer, sub
 
 
 def _modules() -> list[tuple[str, Path]]:
@@ -107,6 +159,60 @@ def test_imports_only_downward(module: str, path: Path) -> None:
             if layer_of(t) > own:
                 bad.append(f"line {line}: {t} (layer {layer_of(t)})")
     assert not bad, f"{module} (layer {own}) imports a higher layer: {bad}"
+
+
+LAYER5 = [(m, p) for m, p in MODULES if layer_of(m) == 5]
+
+
+@pytest.mark.parametrize(("module", "path"), LAYER5, ids=[m for m, _ in LAYER5])
+def test_benchmark_layer_imports_only_downward(module: str, path: Path) -> None:
+    """Within layer 5, a module imports only its own sub-layer and those below (:data:`BENCH_SUBLAYERS`)."""
+    own = rank_of(module)
+    bad = []
+    for target, names, line in _imports(module, path):
+        if not _internal(target):
+            continue
+        targets = [f"{target}.{n}" if f"{target}.{n}" in dict(MODULES) else target for n in names] or [target]
+        bad += [f"line {line}: {t} (sub-layer {rank_of(t)[1]})" for t in targets
+                if layer_of(t) == 5 and rank_of(t) > own]  # fmt: skip
+    assert not bad, f"{module} (sub-layer {own[1]}) imports a higher sub-layer: {bad}"
+
+
+#: Calls that import (or locate) a module named by a string.
+DYNAMIC_IMPORTS = {"find_spec", "import_module", "__import__"}
+
+
+def _imports_by_name(tree: ast.AST) -> list[tuple[str, int]]:
+    """(module named, line) of every ``find_spec`` / ``import_module`` / ``__import__`` call with a literal name."""
+    out = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Call) or not node.args:
+            continue
+        f = node.func
+        name = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else None
+        arg = node.args[0]
+        if name in DYNAMIC_IMPORTS and isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+            out.append((arg.value, node.lineno))
+    return out
+
+
+def test_import_by_name_check_finds_each_form() -> None:
+    """The check below is not vacuous: it sees each call form (the one policies/agents.py used included)."""
+    src = ("importlib.util.find_spec('sosmc_gym.baselines')\nimportlib.import_module('sosmc_gym.cli')\n"
+           "__import__('sosmc_gym.commands')\nfind_spec('ray')\nimport_module(name)\nspec.find_spec()\n")
+    assert _imports_by_name(ast.parse(src)) == [("sosmc_gym.baselines", 1), ("sosmc_gym.cli", 2),
+                                                ("sosmc_gym.commands", 3), ("ray", 4)]
+    assert rank_of("sosmc_gym.baselines") > rank_of("sosmc_gym.policies.agents.manifest")
+
+
+@pytest.mark.parametrize(("module", "path"), MODULES, ids=[m for m, _ in MODULES])
+def test_no_import_by_name_of_a_higher_layer(module: str, path: Path) -> None:
+    """No module reaches a higher layer (or sub-layer) by a string (``find_spec("sosmc_gym.baselines")``)."""
+    own = rank_of(module)
+    bad = [f"line {line}: {name} {rank_of(name)}"
+           for name, line in _imports_by_name(ast.parse(path.read_text(), filename=str(path)))
+           if _internal(name) and rank_of(name) > own]  # fmt: skip
+    assert not bad, f"{module} {own} names a higher layer's module: {bad}"
 
 
 @pytest.mark.parametrize(("module", "path"), MODULES, ids=[m for m, _ in MODULES])
