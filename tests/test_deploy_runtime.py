@@ -261,6 +261,23 @@ def test_runner_against_server_in_process(tmp_path):
     assert (cols["compute"][:100] >= 0).all()
 
 
+def test_server_address_errors_are_one_line():
+    with pytest.raises(SosmcError, match="not an address of this machine"):
+        PlantServer(host="no-such-host.invalid")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        with pytest.raises(SosmcError, match=r"cannot listen on udp://127\.0\.0\.1:"):
+            PlantServer(port=taken.getsockname()[1])
+
+
+def test_server_with_a_measurement_delay_serves(tmp_path):
+    ctx = Context().replace(delay=3)
+    with ThreadServer(ctx) as ts:
+        rep = run_experiment("kelly", ts.url, 0.5, tmp_path / "run", context=ctx)
+    assert rep.status == "completed", rep.error
+    assert rep.steps == 50
+
+
 def test_runner_refuses_a_plant_of_another_task(tmp_path):
     with ThreadServer(Context.from_alpha(2.0)) as ts:
         rep = run_experiment("kelly", ts.url, 1.0, tmp_path / "run")

@@ -277,8 +277,9 @@ class PlantServer:
             raise SosmcError(f"cannot listen on udp://{host}:{port}: {exc.strerror or exc}") from None
         self.sock.setblocking(False)
         self.address = self.sock.getsockname()[:2]
-        self.core.start(2)  # the kernels compile (or load) now, not in a session's first step
-        self.core.step(np.zeros(2))
+        with contextlib.suppress(SosmcError):  # e.g. a delay longer than the warm-up's horizon: no warm-up
+            self.core.start(self.core.context.delay + 2)  # the kernels compile (or load) now, not in a session
+            self.core.step(np.zeros(2))
 
     def close(self) -> None:
         """Close the socket (idempotent)."""
