@@ -449,7 +449,12 @@ class LoopPolicy:
 
     def _drive_agent(self, link: Any, context: Context) -> None:
         env = self.obj.wrap_env(_feed_env_class()(context, link))
-        obs, _ = env.reset(seed=0)
+        try:
+            obs, _ = env.reset(seed=0)
+        except (LinkError, PlantStopped, KeyboardInterrupt):
+            raise
+        except Exception as exc:  # the base controller inside the wrapper
+            raise PolicyError(link.k, exc) from exc
         start = True
         while not link.done:
             try:
