@@ -50,7 +50,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "speed": ("sosmc_gym.commands.speed", "measure env steps per second against Gymnasium's Pendulum-v1"),
     "plot": ("sosmc_gym.commands.plot", "diagnostic plots of one episode: path, errors, u and f, s, theta_hat (PNG)"),
     "video": ("sosmc_gym.commands.video", "watch a controller drive the robot: mp4/GIF video or a live window"),
-    "sweep": ("sosmc_gym.commands.sweep", "multi-seed x algorithm x configuration RL training on Ray Tune, with CIs"),
+    "sweep": ("sosmc_gym.commands.sweep", "multi-seed x algorithm x configuration RL training (local processes or Ray Tune), with CIs"),
     "train": ("sosmc_gym.commands.train", "train a PPO/SAC/TD3 agent (residual on SOSMC/Kelly/PD or direct) on SB3"),
     "atlas": ("sosmc_gym.commands.atlas", "2-D robustness map over two context features: RMS and stability boundary"),
     "tune": ("sosmc_gym.commands.tune", "tune SOSMC's gains on suite 2.0's train set (Optuna), select on validation"),

@@ -67,6 +67,25 @@ def test_sweep_on_ray_without_ray_is_one_line_and_writes_nothing(tmp_path):
         assert not out.exists()
 
 
+@pytest.mark.parametrize("command", ["leaderboard", "reproduce"])
+def test_the_ray_backend_without_ray_is_one_line_before_anything_runs(tmp_path, command):
+    """``leaderboard`` and ``reproduce`` with ``--backend ray`` and Ray blocked: exit 3, one line naming the extra,
+    nothing written, no policy built and no episode run first (before: a traceback, exit 1, after the policies
+    were built)."""
+    out = tmp_path / "out"
+    code = ("import sys; sys.modules['ray'] = None\n"
+            "from sosmc_gym.cli import main\n"
+            f"sys.exit(main([{command!r}, '--backend', 'ray', '--no-progress', '--out', {str(out)!r}]))\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=ENV, cwd=str(tmp_path),
+                         timeout=300, check=False)  # fmt: skip
+    assert res.returncode == 3, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    assert "needs Ray" in lines[0] and "sosmc-gym[ray]" in lines[0]
+    assert "Traceback" not in res.stderr
+    assert not out.exists()
+
+
 def test_run_sweep_on_ray_without_ray_writes_nothing(tmp_path, monkeypatch):
     from gymnasium.error import DependencyNotInstalled
 

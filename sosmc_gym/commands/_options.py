@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..bench.backends import BACKENDS
+from ..bench.backends import BACKENDS, check_ray_installed
 
 
 def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
@@ -14,3 +14,10 @@ def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--address", default=None,
                         help="Ray cluster to join ('auto', 'host:6379', 'ray://host:10001'); "
                              "default: start a local Ray runtime (with --backend ray)")
+
+
+def check_backend(args: argparse.Namespace) -> None:
+    """Refuse ``--backend ray`` without Ray at once (one line, exit status 3), before any policy is built, any
+    simulation runs or any file is written."""
+    if getattr(args, "backend", "local") == "ray":
+        check_ray_installed()

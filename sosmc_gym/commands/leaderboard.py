@@ -49,7 +49,7 @@ from ..bench.scenarios import SCENARIOS, Scenario, get_scenario, scenario_from_f
 from ..bench.suite2.sets import SETS, TRACKS
 from ..errors import SosmcError, exception_text
 from ..tables import FULL_WIDTH, output_width
-from ._options import add_backend_arguments
+from ._options import add_backend_arguments, check_backend
 
 #: Benchmark suites of ``--suite``.
 SUITES = ("2.0", "1.0")
@@ -211,6 +211,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from ..bench.leaderboard.run import DEFAULT_EPISODE_TIMEOUT
 
+    check_backend(args)
     try:
         # SIGTERM unwinds like Ctrl-C: the pool's workers are killed; so are the processes a policy started here
         with handle_signals(), ending_children():

@@ -11,7 +11,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ..argtypes import WORKERS, int_range, nonempty_path
-from ._options import add_backend_arguments
+from ._options import add_backend_arguments, check_backend
 
 if TYPE_CHECKING:
     from ..sim.context import Context
@@ -97,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
     from ..bench.backends import Interrupted, handle_signals
     from ..bench.reproduce import reproduce
 
+    check_backend(args)
     command = "sosmc-gym reproduce " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else None
     try:
         with handle_signals():  # SIGTERM unwinds like Ctrl-C: the pool's workers are killed

@@ -135,13 +135,14 @@ def build_spec(args: argparse.Namespace) -> SweepSpec:
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    from ..bench.backends import check_ray_installed
     from ..bench.sweep.results import CONTEXT_METRICS, METRICS
-    from ..bench.sweep.run import check_ray_installed, run_sweep
+    from ..bench.sweep.run import run_sweep
     from ..tables import PrintedTable, output_width
 
     spec = build_spec(args)
     if args.backend == "ray":
-        check_ray_installed()  # one line and exit 3 without Ray, before anything is printed or written
+        check_ray_installed(tune=True)  # one line and exit 3 without Ray, before anything is printed or written
     console = Console()
     console.print(f"sweep: {len(spec.trials())} trials ({len(spec.groups())} configurations x "
                   f"{len(spec.seeds)} seeds), {spec.timesteps} steps each, backend {args.backend}, out {args.out}")

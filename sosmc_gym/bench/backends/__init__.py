@@ -93,7 +93,15 @@ from .base import BACKENDS, Backend, Progress
 from .failures import Interrupted, PoolFailed, RemoteTaskError, TaskAborted, TaskTimeout, WorkerDied
 from .pool import STARTUP_ALLOWANCE, LocalBackend
 from .processes import SINGLE_THREAD_ENV, default_workers, ending_children
-from .ray import RAY_CONNECT_TIMEOUT, RAY_TEMP_DIR, RayBackend, check_reachable, import_ray, init_ray
+from .ray import (
+    RAY_CONNECT_TIMEOUT,
+    RAY_TEMP_DIR,
+    RayBackend,
+    check_ray_installed,
+    check_reachable,
+    import_ray,
+    init_ray,
+)
 from .signals import alarm_available, call_with_timeout, handle_signals, must_propagate
 from .warmup import warm_simulation_kernels
 
@@ -157,6 +165,7 @@ __all__ = [
     "WorkerDied",
     "alarm_available",
     "call_with_timeout",
+    "check_ray_installed",
     "check_reachable",
     "default_workers",
     "ending_children",

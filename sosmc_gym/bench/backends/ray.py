@@ -28,14 +28,43 @@ def _call(fn: Callable[..., R], args: tuple[Any, ...], kwargs: dict[str, Any], t
 
 
 def import_ray() -> Any:
-    """Import :mod:`ray`, or raise an ImportError saying how to install it."""
+    """Import :mod:`ray`, or raise a ``ModuleNotFoundError`` (``name="ray"``) saying how to install it: the
+    command line maps it to exit status 3, one line (a missing optional dependency)."""
     try:
         import ray
     except ImportError as exc:
-        raise ImportError(
-            "the 'ray' backend needs Ray: pip install 'sosmc-gym[ray]' (or pip install 'ray[tune]')"
+        raise ModuleNotFoundError(
+            "the 'ray' backend needs Ray: pip install 'sosmc-gym[ray]' (or pip install 'ray[tune]')", name="ray"
         ) from exc
     return ray
+
+
+def check_ray_installed(tune: bool = False) -> None:
+    """Refuse the ``ray`` backend without Ray before anything runs or is written (looked up, not imported).
+
+    Parameters
+    ----------
+    tune : bool
+        Also require Ray Tune (the sweeps).
+
+    Raises
+    ------
+    gymnasium.error.DependencyNotInstalled
+        Ray (with Tune if asked) is not installed (the command line's exit status 3, one line).
+    """
+    import importlib.util
+
+    from gymnasium.error import DependencyNotInstalled
+
+    names = ("ray", "ray.tune") if tune else ("ray",)
+    try:
+        found = all(importlib.util.find_spec(n) is not None for n in names)
+    except (ImportError, ValueError):  # a broken or blocked installation
+        found = False
+    if not found:
+        what = "Ray Tune" if tune else "Ray"
+        raise DependencyNotInstalled(f"the 'ray' backend needs {what}: pip install 'sosmc-gym[ray]' (or pip install "
+                                     "'ray[tune]'), or run on this machine with --backend local (the default)")
 
 
 def _host_port(address: str) -> tuple[str, int] | None:

@@ -38,6 +38,7 @@ from typing import Any
 
 from ...errors import SosmcError
 from ...files import atomic_write
+from ..backends import check_ray_installed
 from .results import metrics_for, summarize_groups, trial_record, write_results
 from .spec import SweepSpec, TrialConfig
 from .trial import local_trial, suite_reference, trial_slug, tune_trainable
@@ -67,28 +68,6 @@ def _check_spec_file(out_dir: Path, spec: SweepSpec, resume: bool) -> bool:
 def _write_spec_file(out_dir: Path, spec: SweepSpec) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write(out_dir / "spec.json", json.dumps(spec.to_dict(), indent=1))
-
-
-def check_ray_installed() -> None:
-    """Refuse ``backend="ray"`` without Ray, before the sweep folder is written (looked up, not imported).
-
-    Raises
-    ------
-    gymnasium.error.DependencyNotInstalled
-        Ray (with Tune) is not installed (the command line's exit status 3: a missing optional dependency).
-    """
-    import importlib.util
-
-    from gymnasium.error import DependencyNotInstalled
-
-    try:
-        found = importlib.util.find_spec("ray") is not None and importlib.util.find_spec("ray.tune") is not None
-    except (ImportError, ValueError):  # a broken or blocked installation
-        found = False
-    if not found:
-        raise DependencyNotInstalled("the 'ray' backend needs Ray Tune: pip install 'sosmc-gym[ray]' (or "
-                                     "pip install 'ray[tune]'), or run the sweep on this machine with backend "
-                                     "'local' (the default)")
 
 
 def _trial_name(trial: Any) -> str:
@@ -270,7 +249,7 @@ def run_sweep(
     if not cpus_per_trial > 0:
         raise SosmcError(f"cpus_per_trial must be > 0, got {cpus_per_trial!r} [CPUs]")
     if backend == "ray":
-        check_ray_installed()
+        check_ray_installed(tune=True)
     out = Path(out_dir).resolve()
     new_spec = _check_spec_file(out, spec, resume)
     t0 = time.perf_counter()
