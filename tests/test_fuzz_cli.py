@@ -32,7 +32,8 @@ from sosmc_gym.cli import COMMANDS, build_parsers  # noqa: E402
 PARSER, SUBPARSERS = build_parsers()
 
 #: Options that must be given for a parse to succeed at all.
-BASE_ARGV = {"reproduce": ["--out", "r"], "tune": ["--out", "t"]}
+BASE_ARGV = {"reproduce": ["--out", "r"], "tune": ["--out", "t"], "run-experiment": ["--out", "x"],
+             "export": ["sosmc", "--out", "e"]}  # the required arguments
 
 
 def value_options(sub: argparse.ArgumentParser) -> list[argparse.Action]:
@@ -177,7 +178,8 @@ def test_every_number_option_is_range_checked():
 def test_every_output_path_refuses_the_empty_string():
     paths = [(c, a) for c, actions in OPTIONS.items() for a in actions
              if {"--out", "--save-to", "--resume", "--storage"} & set(a.option_strings)]  # fmt: skip
-    assert {c for c, _ in paths} == {"leaderboard", "reproduce", "plot", "video", "train", "sweep", "atlas", "tune"}
+    assert {c for c, _ in paths} == {"leaderboard", "reproduce", "plot", "video", "train", "sweep", "atlas", "tune",
+                                  "export", "run-experiment"}
     for command, a in paths:
         _, code, err = parse([command, *BASE_ARGV.get(command, []), f"{a.option_strings[0]}="])
         assert code == 2, (command, a.option_strings)
@@ -189,7 +191,7 @@ def test_every_output_path_refuses_the_empty_string():
 # ----------------------------------------------------------------------------------------------------------
 
 #: The commands with a ``--context FILE.json`` option (the test below checks that this is all of them).
-CONTEXT_COMMANDS = ("atlas", "evaluate", "leaderboard", "reproduce", "sweep", "train")
+CONTEXT_COMMANDS = ("atlas", "evaluate", "leaderboard", "plant-server", "reproduce", "run-experiment", "sweep", "train")
 
 #: Feature values from -1e300 to 1e300: 0, tiny, huge, the edges of the ranges, NaN and inf (JSON NaN,
 #: Infinity), integers of hundreds of digits, and what is not a number at all.

@@ -6,7 +6,7 @@ import argparse
 
 from ..argtypes import checked, float_range, int_range, nonempty_path
 from ..errors import SosmcError
-from .reproduce import context_file
+from ._options import context_file
 
 EXAMPLES = """\
 examples:

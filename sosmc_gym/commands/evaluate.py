@@ -8,13 +8,14 @@ import re
 from pathlib import Path
 from typing import Any
 
-from ..argtypes import ALPHA, GAMMA, REVOLUTIONS, TAU_E, TAU_M, checked, nonempty_path, nonempty_str
+from ..argtypes import ALPHA, GAMMA, REVOLUTIONS, TAU_E, TAU_M, nonempty_path, nonempty_str
 from ..controllers import CONTROLLERS, make_controller
 from ..envs.evaluation import evaluate
 from ..errors import SosmcError
 from ..sim.params import PlantParams
 from ..sim.trajectories import TRAJECTORIES
 from ..tables import PrintedTable, print_table
+from ._options import context_file
 
 #: What ``sosmc-gym evaluate`` runs by default: (label, controller name, keyword arguments).
 DEFAULT_SET = (
@@ -36,7 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="adaptation gain scale, Gamma = gamma diag(10, 1, 1), of every adaptive controller run "
                         "(with the default set: its adaptive controllers at this gamma instead of theirs; "
                         "default: each controller's own)")  # fmt: skip
-    p.add_argument("--context", type=checked(_context_file, "context file"), default=None, metavar="FILE.json",
+    p.add_argument("--context", type=context_file, default=None, metavar="FILE.json",
                    help="run on the task of this context file (a Context.to_json file: plant, motors, friction, "
                         "disturbance, delay, path, ...; the controllers start from its theta_hat0); not with "
                         "--tau-e, --tau-m, --rigid, --trajectory, --revolutions (default: the benchmark)")  # fmt: skip
@@ -58,12 +59,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         ".parquet; with several controllers FILE-<policy>.<suffix> each (default: no file)")
     p.add_argument("--force", action="store_true", help="with --save: replace existing files (atomically)")
 
-
-def _context_file(text: str) -> Any:
-    """``--context``: the Context of a JSON file (JSON only, :func:`sosmc_gym.bench.sweep.spec.read_context_file`)."""
-    from ..bench.sweep.spec import read_context_file
-
-    return read_context_file(text)
 
 
 def context_from_args(args: argparse.Namespace) -> Any:

@@ -11,7 +11,8 @@ import signal
 import sys
 from typing import Any
 
-from ..argtypes import checked, float_range, int_range, nonempty_str
+from ..argtypes import float_range, int_range, nonempty_str
+from ._options import context_file
 
 EXAMPLES = """\
 examples:
@@ -22,16 +23,11 @@ examples:
 """
 
 
-def _context_file(text: str) -> Any:
-    from ..sim.context import read_context_file
-
-    return read_context_file(text)
-
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Register the options of ``sosmc-gym plant-server`` on ``p``."""
     p.epilog = EXAMPLES
-    p.add_argument("--context", type=checked(_context_file, "context file"), default=None, metavar="FILE.json",
+    p.add_argument("--context", type=context_file, default=None, metavar="FILE.json",
                    help="serve the task of this context file (a Context.to_json file; default: the nominal task)")
     p.add_argument("--host", type=nonempty_str, default="127.0.0.1",
                    help="address to listen on (the server answers only the address a session came from)")

@@ -5,34 +5,12 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
-from typing import TYPE_CHECKING
 
 from rich.console import Console
 from rich.table import Table
 
 from ..argtypes import WORKERS, int_range, nonempty_path
-from ._options import add_backend_arguments, check_backend
-
-if TYPE_CHECKING:
-    from ..sim.context import Context
-
-
-def context_file(text: str) -> Context:
-    """An argparse ``type=``: the :class:`~sosmc_gym.sim.context.Context` in the JSON file ``text``.
-
-    Read by :func:`~sosmc_gym.bench.sweep.spec.read_context_file` (JSON only, every feature of its path
-    kind); a missing, unreadable, oversized, non-UTF-8, non-JSON or invalid file is an argparse error
-    (exit status 2, one line naming the file and the problem).
-    """
-    from ..bench.sweep.spec import read_context_file
-
-    try:
-        return read_context_file(nonempty_path(text))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
-
-context_file.__name__ = "context file"  # argparse's fallback name
+from ._options import add_backend_arguments, check_backend, context_file
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -14,7 +14,8 @@ import signal
 import sys
 from typing import Any
 
-from ..argtypes import checked, float_range, int_range, nonempty_path, nonempty_str
+from ..argtypes import float_range, int_range, nonempty_path, nonempty_str
+from ._options import context_file
 
 EXAMPLES = """\
 examples:
@@ -24,11 +25,6 @@ examples:
   sosmc-gym run-experiment --policy exported/ --plant udp://127.0.0.1:5005 --duration 600 --out run3
 """
 
-
-def _context_file(text: str) -> Any:
-    from ..sim.context import read_context_file
-
-    return read_context_file(text)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -48,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", "-o", type=nonempty_path, required=True, metavar="DIR",
                    help="log directory (log.mat, log.npz, log.csv, episode.png, summary.json); claimed exclusively")
     p.add_argument("--force", action="store_true", help="overwrite a previous result in --out")
-    p.add_argument("--context", type=checked(_context_file, "context file"), default=None, metavar="FILE.json",
+    p.add_argument("--context", type=context_file, default=None, metavar="FILE.json",
                    help="the task (a Context.to_json file; default: the nominal task); a udp plant must serve the "
                         "same one")  # fmt: skip
     p.add_argument("--timeout", type=float_range(0.0, 3600.0, lo_open=True), default=2.0, metavar="S",

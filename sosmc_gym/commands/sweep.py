@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 from ..argtypes import SEED, WORKERS, checked, float_range, int_range, nonempty_path, nonempty_str
 from ..baselines.hyperparams import N_ENVS, TIMESTEPS, check_grid_axis, check_override
 from ..errors import SosmcError
-from .reproduce import context_file
+from ._options import context_file
 
 if TYPE_CHECKING:
     from ..bench.sweep.spec import SweepSpec
