@@ -179,18 +179,18 @@ def _controller_record(policy: Any) -> dict[str, Any]:
         except TypeError:  # a params attribute that is not the reference controllers' method
             rec = {}
         if rec:
-            return _json_ready(rec)
+            return json_ready(rec)
     return {"policy": f"{type(policy).__module__}.{type(policy).__qualname__}"}
 
 
-def _json_ready(obj: Any) -> Any:
+def json_ready(obj: Any) -> Any:
     """``obj`` with numpy scalars/arrays and tuples turned into JSON types (non-finite floats to None)."""
     if isinstance(obj, Mapping):
-        return {str(k): _json_ready(v) for k, v in obj.items()}
+        return {str(k): json_ready(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_json_ready(v) for v in obj]
+        return [json_ready(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _json_ready(obj.tolist())
+        return json_ready(obj.tolist())
     if isinstance(obj, (bool, np.bool_)):
         return bool(obj)
     if isinstance(obj, (int, np.integer)):
@@ -280,13 +280,13 @@ def episode_from_result(
         series[name] = _pad(a, n, width)
     series = {name: series[name] for name in SERIES if name in series}  # SERIES order
     if isinstance(controller, Mapping):
-        ctrl = _json_ready(dict(controller))
+        ctrl = json_ready(dict(controller))
     elif controller is None:
         ctrl = {}
     else:
         ctrl = _controller_record(controller)
-    prov = provenance_record() if provenance is None else _json_ready(dict(provenance))
-    return Episode(series=series, context=ctx_dict, controller=ctrl, summary=_json_ready(result.summary()),
+    prov = provenance_record() if provenance is None else json_ready(dict(provenance))
+    return Episode(series=series, context=ctx_dict, controller=ctrl, summary=json_ready(result.summary()),
                    provenance=prov)  # fmt: skip
 
 
@@ -646,6 +646,7 @@ __all__ = [
     "check_export_path",
     "encode_episode",
     "episode_from_result",
+    "json_ready",
     "load_episode",
     "provenance_record",
     "record_episode",

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from ..bench.export import json_ready
 from ..errors import SosmcError
 from ..sim.context import Context
 from . import protocol as P
@@ -482,7 +483,7 @@ def load_policy(spec: str) -> LoopPolicy:
 
     if spec in CONTROLLERS:
         ctrl = make_controller(spec)
-        return LoopPolicy(spec, "reference", ctrl, {"controller": spec, **_json_ready(ctrl.params())})
+        return LoopPolicy(spec, "reference", ctrl, {"controller": spec, **json_ready(ctrl.params())})
     path = Path(spec).expanduser()
     if path.is_dir():
         from . import load
@@ -497,24 +498,8 @@ def load_policy(spec: str) -> LoopPolicy:
     if not agents.is_shipped_name(spec) and not path.is_file():
         raise SosmcError(f"--policy {spec!r}: no such export folder or model file")
     agent = agents.load_agent(spec)
-    return LoopPolicy(spec, "agent", agent, {"agent": spec, **_json_ready(agent.params())})
+    return LoopPolicy(spec, "agent", agent, {"agent": spec, **json_ready(agent.params())})
 
-
-def _json_ready(obj: Any) -> Any:
-    """``obj`` with numpy values and tuples as JSON types (non-finite floats as None)."""
-    if isinstance(obj, dict):
-        return {str(k): _json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_ready(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _json_ready(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(float(obj)) else None
-    return obj if obj is None or isinstance(obj, str) else str(obj)
 
 
 # ---------------------------------------------------------------------------
@@ -574,7 +559,7 @@ class Report:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready."""
-        return _json_ready(dict(self.__dict__))
+        return json_ready(dict(self.__dict__))
 
     def lines(self) -> list[str]:
         """The report as printed (the last line: ``compute p99 X ms, missed deadlines N of M``)."""
