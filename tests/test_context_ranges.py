@@ -134,6 +134,18 @@ def test_a_context_file_shorter_than_one_revolution_is_refused(tmp_path):
         read_context_file(f)
 
 
+def test_the_leaderboard_api_ranks_no_task_shorter_than_one_revolution():
+    """``run_leaderboard`` refuses a scenario built on the API whose episode has no full revolution (plain or as the
+    base of a randomized scenario), before any episode runs; one revolution is ranked."""
+    from sosmc_gym.bench.leaderboard import run_leaderboard
+    from sosmc_gym.bench.scenarios import RandomizedScenario, Scenario
+
+    half = Scenario("half turn", "half a revolution", Context(n_revolutions=0.5))
+    for entry in (half, RandomizedScenario("draws", "draws of a half turn", n_draws=1, base=half)):
+        with pytest.raises(SosmcError, match=r"scenario '(half turn|draws)'.*shorter than one revolution"):
+            run_leaderboard([], scenarios=[entry], progress=False)
+
+
 def test_every_float_feature_has_a_finite_range_bar_the_episode_length():
     ctx_kinds = {kind: Context().replace(**{"path.kind": kind}) for kind in ("circle", "figure_eight", "lissajous")}
     for kind, ctx in ctx_kinds.items():

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ...errors import SosmcError
-from ..scenarios import SCENARIOS, AnyScenario
+from ..scenarios import SCENARIOS, AnyScenario, RandomizedScenario
 from .output import build_report, provenance
 from .policies import REFERENCE_LABEL, PolicySpec, default_policies, parse_user_policy, reference_specs
 from .run import DEFAULT_EPISODE_TIMEOUT, DEFAULT_JOBS, Episode, evaluate_all
@@ -74,6 +74,12 @@ def run_leaderboard(
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         raise SosmcError(f"scenarios must be unique, got duplicates {dupes}")
+    for entry in scenarios:  # a task to rank has a metric window: one full revolution at least
+        context = entry.base.context if isinstance(entry, RandomizedScenario) else entry.context
+        try:
+            context.check_scored()
+        except SosmcError as exc:
+            raise SosmcError(f"scenario {entry.name!r}: {exc}") from None
     policies = list(policies)
     if reference not in [p.label for p in policies]:
         ref = [p for p in reference_specs() if p.label == reference]
